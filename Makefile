@@ -1,0 +1,44 @@
+# bayeshead: two commands do everything on a fresh machine.
+#   make demo   set up .venv, then run the main job on the shipped synthetic corpus
+#   make test   set up .venv, then run the whole test suite
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+# CPU build of torch, installed before the rest so nothing pulls a CUDA build.
+TORCH_SPEC ?= torch==2.13.0
+STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
+PYTEST_ARGS ?=
+DEMO_OUT ?= demo_output
+
+.PHONY: setup demo test test-fast bench clean help
+
+help:
+	@echo "make demo   - set up .venv and run the demo on the shipped synthetic corpus"
+	@echo "make test   - set up .venv and run the whole test suite"
+	@echo "make bench  - run the benchmark suite"
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+
+$(STAMP): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check "$(TORCH_SPEC)"
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e ".[dev]"
+	rm -f $(VENV)/.installed-*
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: setup
+	$(BIN)/bayeshead demo -o $(DEMO_OUT) --force
+
+test: setup
+	$(BIN)/python -m pytest $(PYTEST_ARGS)
+
+test-fast: setup
+	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
+
+bench: setup
+	$(BIN)/python benchmarks/run.py
+
+clean:
+	rm -rf $(VENV) $(DEMO_OUT) .pytest_cache build *.egg-info

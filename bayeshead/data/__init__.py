@@ -1,0 +1,1 @@
+"""Data: the corpus model, its file format, importers and exporters."""
