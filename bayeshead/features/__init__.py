@@ -1,1 +1,1 @@
-"""bayeshead.features."""
+"""Front ends: prosody from audio, head pose from facial markers."""

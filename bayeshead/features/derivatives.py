@@ -1,0 +1,44 @@
+"""The six prosodic features from F0 and energy contours."""
+from __future__ import annotations
+
+import numpy as np
+
+from bayeshead.data.corpus import PROSODY_RATE
+
+
+def prosody_features(f0, energy, *, rate: float = PROSODY_RATE) -> np.ndarray:
+    """Stack F0, energy and their first and second time derivatives.
+
+    Parameters
+    ----------
+    f0 : array_like, shape (T,)
+        F0 in Hz on a uniform grid (unvoiced frames already interpolated).
+    energy : array_like, shape (T,)
+        RMS energy in dB on the same grid.
+    rate : float
+        Frame rate in Hz (derivatives are per second).
+
+    Returns
+    -------
+    ndarray, shape (T, 6)
+        Columns ``f0, energy, df0, denergy, ddf0, ddenergy`` (see
+        :data:`bayeshead.data.corpus.PROSODY_FEATURES`). Derivatives are
+        central differences (one-sided at the ends, ``numpy.gradient``); a
+        one-frame contour has zero derivatives.
+    """
+    f0 = np.asarray(f0, dtype=float)
+    energy = np.asarray(energy, dtype=float)
+    if f0.ndim != 1 or energy.shape != f0.shape:
+        raise ValueError(f"f0 and energy must be 1-D of equal length, got {f0.shape} and {energy.shape}")
+    if f0.size < 2:
+        zeros = np.zeros_like(f0)
+        return np.column_stack([f0, energy, zeros, zeros, zeros, zeros])
+    dt = 1.0 / float(rate)
+    df0 = np.gradient(f0, dt)
+    de = np.gradient(energy, dt)
+    return np.column_stack([f0, energy, df0, de, np.gradient(df0, dt), np.gradient(de, dt)])
+
+
+def n_prosody_frames(n_motion_frames: int) -> int:
+    """Number of 60 Hz prosody frames spanning ``n_motion_frames`` at 120 Hz."""
+    return -(-int(n_motion_frames) // 2)
