@@ -12,13 +12,14 @@ try:
 except PackageNotFoundError:  # running from a source tree without install
     __version__ = "0+unknown"
 
-from bayeshead._errors import BayesheadError, FileFormatError, InputError
+from bayeshead._errors import BayesheadError, BayesheadWarning, FileFormatError, InputError
 from bayeshead.data.emotions import EMOTIONS, normalize_emotion
 from bayeshead.data.corpus import Corpus, Utterance, load_corpus, save_corpus
 
 __all__ = [
     "__version__",
     "BayesheadError",
+    "BayesheadWarning",
     "FileFormatError",
     "InputError",
     "EMOTIONS",

@@ -11,3 +11,7 @@ class InputError(BayesheadError, ValueError):
 
 class FileFormatError(BayesheadError, ValueError):
     """A file is not a bayeshead file of the expected kind or version, or is corrupt."""
+
+
+class BayesheadWarning(UserWarning):
+    """Something suspicious in the input that bayeshead worked around or could not check."""

@@ -1,0 +1,5 @@
+import sys
+
+from bayeshead.cli import main
+
+sys.exit(main())

@@ -1,0 +1,174 @@
+"""Import a corpus from a folder with ``manifest.csv`` ("bring your own data").
+
+``manifest.csv`` (UTF-8) has the columns ``utterance_id,emotion,audio,motion``
+and optionally ``speaker,sentence`` (no others). One row per utterance:
+
+- ``utterance_id``: unique, non-empty;
+- ``emotion``: neutral, sadness, happiness, anger or an alias
+  (neu/sad/hap/ang, happy, angry; any case);
+- ``audio``: a WAV file, or empty for none (then the utterance has no prosody);
+- ``motion``: a head-motion file: ``time,pitch,yaw,roll`` CSV, OpenFace 2 CSV
+  or BVH (see :mod:`bayeshead.data.motion_io`);
+- ``speaker`` (default ``"unknown"``) and ``sentence`` (default: the id).
+
+Paths are resolved relative to the folder of the manifest; absolute paths and
+paths leading outside that folder are accepted as written (the file must still
+be of the right kind: a text file given as audio is an error). Head motion is
+resampled to 120 Hz on the rotation group; the first motion time stamp is
+taken as the start of the utterance and of its audio. Prosody is extracted from
+the audio with Praat (:mod:`bayeshead.features.prosody`) on the 60 Hz grid
+spanning the head motion.
+"""
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+from bayeshead._errors import InputError
+from bayeshead.data.corpus import MOTION_RATE, Corpus, Utterance
+from bayeshead.data.emotions import normalize_emotion
+from bayeshead.data.motion_io import _read_text, read_motion
+from bayeshead.data.resample import resample_rotations, warn_if_radians
+
+REQUIRED_COLUMNS = ("utterance_id", "emotion", "audio", "motion")
+OPTIONAL_COLUMNS = ("speaker", "sentence")
+
+
+def read_manifest(path) -> list[dict]:
+    """Rows of a manifest as dicts with validated columns (values stripped).
+
+    Each dict also has ``"_row"``, the 1-based data row number used in errors.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / "manifest.csv"
+    text = _read_text(path, "manifest")
+    reader = csv.reader(io.StringIO(text))
+    try:
+        rows = [r for r in reader if any(c.strip() for c in r)]
+    except csv.Error as exc:
+        raise InputError(f"{path}: malformed CSV ({exc})") from None
+    header = [c.strip() for c in rows[0]]
+    missing = [c for c in REQUIRED_COLUMNS if c not in header]
+    if missing:
+        raise InputError(
+            f"{path}: missing column(s) {', '.join(missing)}; expected {','.join(REQUIRED_COLUMNS)}"
+            f"[,{','.join(OPTIONAL_COLUMNS)}]"
+        )
+    unknown = [c for c in header if c not in REQUIRED_COLUMNS + OPTIONAL_COLUMNS]
+    if unknown:
+        raise InputError(
+            f"{path}: unknown column(s) {', '.join(unknown)}; allowed are "
+            f"{','.join(REQUIRED_COLUMNS + OPTIONAL_COLUMNS)}"
+        )
+    if len(set(header)) != len(header):
+        raise InputError(f"{path}: duplicated column names in header {','.join(header)}")
+    out, seen = [], {}
+    for n, r in enumerate(rows[1:], start=1):
+        if len(r) != len(header):
+            raise InputError(f"{path}: row {n} has {len(r)} fields, the header has {len(header)}")
+        row = {h: v.strip() for h, v in zip(header, r)}
+        row["_row"] = n
+        uid = row["utterance_id"]
+        if not uid:
+            raise InputError(f"{path}: row {n}, column utterance_id: empty id")
+        if uid in seen:
+            raise InputError(f"{path}: row {n}, column utterance_id: {uid!r} already used in row {seen[uid]}")
+        seen[uid] = n
+        if not row["motion"]:
+            raise InputError(f"{path}: row {n}, column motion: empty; expected a motion file path")
+        out.append(row)
+    if not out:
+        raise InputError(f"{path}: manifest has a header but no rows")
+    return out
+
+
+def _resolve(base: Path, value: str) -> Path:
+    p = Path(value).expanduser()
+    return p if p.is_absolute() else (base / p)
+
+
+def import_corpus(
+    manifest,
+    *,
+    bvh_joint: str = "Head",
+    bvh_reference: str = "parent",
+    prosody: bool = True,
+    pitch_floor: float | None = None,
+    pitch_ceiling: float | None = None,
+    progress: bool = False,
+    name: str | None = None,
+) -> Corpus:
+    """Build a :class:`Corpus` from a manifest (see the module docstring).
+
+    Parameters
+    ----------
+    manifest : path
+        ``manifest.csv`` or the folder holding it.
+    bvh_joint, bvh_reference : str
+        Joint read from BVH motion files and the frame it is expressed in.
+    prosody : bool
+        Extract prosody from the audio (needs audio paths); False stores only
+        the audio paths.
+    pitch_floor, pitch_ceiling : float, optional
+        Praat pitch range in Hz (default: automatic per utterance).
+    progress : bool
+        Show a progress bar on stderr.
+
+    Raises
+    ------
+    InputError
+        Naming the manifest row and column, or the file, of the first problem.
+    """
+    manifest = Path(manifest)
+    mpath = manifest / "manifest.csv" if manifest.is_dir() else manifest
+    base = mpath.parent
+    rows = read_manifest(mpath)
+    it = rows
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(rows, desc="import", unit="utt")
+    utts = []
+    for row in it:
+        where = f"{mpath} row {row['_row']}"
+        emotion = normalize_emotion(row["emotion"], where=f"{where}, column emotion")
+        motion_path = _resolve(base, row["motion"])
+        if not motion_path.is_file():
+            raise InputError(f"{where}, column motion: no such file {motion_path}")
+        times, angles = read_motion(motion_path, bvh_joint=bvh_joint, bvh_reference=bvh_reference)
+        warn_if_radians(angles, where=str(motion_path))
+        motion = resample_rotations(times, angles, rate=MOTION_RATE, where=str(motion_path))
+        audio = None
+        feats = None
+        if row["audio"]:
+            audio_path = _resolve(base, row["audio"])
+            if not audio_path.is_file():
+                raise InputError(f"{where}, column audio: no such file {audio_path}")
+            audio = str(audio_path)
+            if prosody:
+                feats = _extract(audio_path, motion.shape[0], pitch_floor, pitch_ceiling)
+        try:
+            utts.append(
+                Utterance(
+                    utterance_id=row["utterance_id"],
+                    emotion=emotion,
+                    motion=motion,
+                    prosody=feats,
+                    speaker=row.get("speaker") or "unknown",
+                    sentence=row.get("sentence") or None,
+                    audio=audio,
+                )
+            )
+        except InputError as exc:
+            raise InputError(f"{where}: {exc}") from None
+    return Corpus(utts, name=name or base.resolve().name or "corpus")
+
+
+def _extract(audio_path: Path, n_motion: int, floor, ceiling):
+    from bayeshead.features.derivatives import n_prosody_frames
+    from bayeshead.features.prosody import extract_prosody
+
+    pro = extract_prosody(audio_path, pitch_floor=floor, pitch_ceiling=ceiling, n_frames=n_prosody_frames(n_motion))
+    return pro.features

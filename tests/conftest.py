@@ -1,0 +1,43 @@
+"""Shared fixtures."""
+from __future__ import annotations
+
+import os
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def shared_data_dir() -> Path | None:
+    """../shared/data beside the repo (or $BAYESHEAD_SHARED_DATA), None if absent."""
+    env = os.environ.get("BAYESHEAD_SHARED_DATA")
+    for cand in ([Path(env)] if env else []) + [REPO.parent / "shared" / "data"]:
+        if cand.is_dir():
+            return cand
+    return None
+
+
+@pytest.fixture
+def rng():
+    """A seeded Generator; tests must not depend on its particular draws."""
+    return np.random.default_rng(20070301)
+
+
+@pytest.fixture
+def shared_data():
+    d = shared_data_dir()
+    if d is None:
+        pytest.skip("../shared/data is not present (a user's clone does not have it)")
+    return d
+
+
+@pytest.fixture(autouse=True)
+def _quiet_arviz_future_warning():
+    # arviz 0.23 warns about its 1.x migration on import; that one warning only.
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", category=FutureWarning, module="arviz")
+        warnings.filterwarnings("ignore", message=".*arviz.*", category=FutureWarning)
+        yield
