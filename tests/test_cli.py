@@ -1,0 +1,91 @@
+"""The command line: exit codes, one-line errors, no partial outputs."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from bayeshead import Corpus, Utterance, load_corpus, save_corpus
+from bayeshead.cli import main
+
+
+def _small_corpus(tmp_path, rng):
+    utts = [
+        Utterance(f"u{i}", e, rng.normal(size=(240, 3)), rng.normal(size=(120, 6)), sentence=f"s{i // 4}")
+        for i, e in enumerate(["neutral", "sadness", "happiness", "anger"] * 2)
+    ]
+    p = tmp_path / "c.nc"
+    save_corpus(Corpus(utts, name="small"), p)
+    return p
+
+
+def run_cli(*args):
+    """Run the installed CLI as a user would (subprocess)."""
+    return subprocess.run(
+        [sys.executable, "-m", "bayeshead", *map(str, args)], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_help_everywhere():
+    for args in [[], ["corpus"], ["corpus", "synth"], ["corpus", "import"], ["corpus", "info"],
+                 ["corpus", "export"], ["analyze"], ["demo"]]:
+        with pytest.raises(SystemExit) as info:
+            main([*args, "--help"])
+        assert info.value.code == 0
+
+
+def test_info_and_export(tmp_path, rng, capsys):
+    p = _small_corpus(tmp_path, rng)
+    assert main(["corpus", "info", str(p), "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["utterances"] == 8 and summary["emotions"]["anger"]["utterances"] == 2
+    assert main(["corpus", "export", str(p), "-o", str(tmp_path / "exp")]) == 0
+    assert (tmp_path / "exp" / "manifest.csv").is_file()
+    assert len(list((tmp_path / "exp").glob("*.prosody.csv"))) == 8
+    # re-import without audio: same motion
+    assert main(["corpus", "import", str(tmp_path / "exp"), "-o", str(tmp_path / "re.nc")]) == 0
+    back = load_corpus(tmp_path / "re.nc")
+    orig = load_corpus(p)
+    for a, b in zip(orig, back):
+        np.testing.assert_allclose(a.motion, b.motion, atol=1e-9)
+
+
+def test_runtime_error_is_one_line_exit_1(tmp_path):
+    bad = tmp_path / "bad.nc"
+    bad.write_bytes(b"\x89PNG\r\n\x1a\n")
+    r = run_cli("corpus", "info", bad)
+    assert r.returncode == 1
+    assert r.stderr.count("\n") == 1 and "bad.nc" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_usage_error_exit_2():
+    r = run_cli("corpus", "synth", "-o", "x.nc", "--sentences", "0")
+    assert r.returncode == 2 and "expected an integer in [1" in r.stderr
+    r = run_cli("corpus", "frobnicate")
+    assert r.returncode == 2
+
+
+def test_no_overwrite_without_force(tmp_path, rng):
+    p = _small_corpus(tmp_path, rng)
+    out = tmp_path / "exp"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    r = run_cli("corpus", "export", p, "-o", out)
+    assert r.returncode == 1 and "--force" in r.stderr
+    assert sorted(x.name for x in out.iterdir()) == ["keep.txt"]
+
+
+def test_debug_shows_traceback(tmp_path):
+    r = run_cli("--debug", "corpus", "info", tmp_path / "missing.nc")
+    assert r.returncode != 0 and "Traceback" in r.stderr
+
+
+def test_failed_import_leaves_no_output(tmp_path):
+    d = tmp_path / "d"
+    d.mkdir()
+    (d / "manifest.csv").write_text("utterance_id,emotion,audio,motion\nu0,bored,,m.csv\n")
+    r = run_cli("corpus", "import", d, "-o", tmp_path / "out.nc")
+    assert r.returncode == 1 and "row 1, column emotion" in r.stderr
+    assert not (tmp_path / "out.nc").exists()
+    assert [x.name for x in tmp_path.iterdir()] == ["d"]
