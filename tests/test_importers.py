@@ -240,3 +240,66 @@ def test_radians_warning(tmp_path, rng):
         warnings.simplefilter("error")
         _manifest_folder(tmp_path / "x", rng)
         import_corpus(tmp_path / "x" / "data", prosody=False)
+
+
+def _voiced_wav(path, seconds=1.5, sr=16000, f0=140.0):
+    from scipy.io import wavfile
+
+    t = np.arange(int(seconds * sr)) / sr
+    x = sum(np.sin(2 * np.pi * k * f0 * t) / k for k in range(1, 8)) * 0.1
+    wavfile.write(path, sr, (x * 32767).astype(np.int16))
+
+
+def test_import_extracts_prosody(tmp_path, rng):
+    d = _manifest_folder(tmp_path, rng)
+    for i in range(4):
+        _voiced_wav(d / f"u{i}.wav")
+    lines = ["utterance_id,emotion,audio,motion"] + [f"u{i},neutral,u{i}.wav,motion/u{i}.csv" for i in range(4)]
+    (d / "manifest.csv").write_text("\n".join(lines) + "\n")
+    c = import_corpus(d)
+    assert c.has_prosody
+    for u in c:
+        assert u.prosody.shape == (-(-u.motion.shape[0] // 2), 6)
+        assert np.median(u.prosody[:, 0]) == pytest.approx(140.0, abs=1.0)
+
+
+def test_import_rejects_duration_mismatch(tmp_path, rng):
+    d = _manifest_folder(tmp_path, rng)
+    _voiced_wav(d / "long.wav", seconds=4.0)
+    (d / "manifest.csv").write_text("utterance_id,emotion,audio,motion\nu0,neutral,long.wav,motion/u0.csv\n")
+    with pytest.raises(InputError, match="lasts 4.000 s but the head motion"):
+        import_corpus(d)
+
+
+def test_import_rejects_text_file_as_audio(tmp_path, rng):
+    d = _manifest_folder(tmp_path, rng)
+    (d / "manifest.csv").write_text(
+        "utterance_id,emotion,audio,motion\nu0,neutral,motion/u1.csv,motion/u0.csv\n"
+    )
+    with pytest.raises(InputError, match="u1.csv"):
+        import_corpus(d)
+
+
+@pytest.mark.shared_data
+def test_import_real_speech(tmp_path, shared_data):
+    """CREMA-D clips with a stand-in head-motion CSV of the same duration."""
+    from bayeshead.features.audio import load_audio
+
+    clips = sorted((shared_data / "crema_d_speech").glob("1002_DFA_*_XX.wav"))
+    emo = {"ANG": "anger", "HAP": "happiness", "NEU": "neutral", "SAD": "sadness"}
+    lines = ["utterance_id,emotion,audio,motion,speaker,sentence"]
+    for clip in clips:
+        code = clip.stem.split("_")[2]
+        if code not in emo:
+            continue
+        dur = load_audio(clip).duration
+        t = np.arange(0, dur, 1 / 120)
+        _write_csv(tmp_path / f"{code}.csv", t, np.zeros((t.size, 3)) + [1.0, 2.0, 3.0])
+        lines.append(f"{code},{emo[code]},{clip},{code}.csv,1002,DFA")
+    (tmp_path / "manifest.csv").write_text("\n".join(lines) + "\n")
+    c = import_corpus(tmp_path)
+    assert len(c) == 4 and c.has_prosody
+    f0 = {u.emotion: np.median(u.prosody[:, 0]) for u in c}
+    energy = {u.emotion: np.mean(u.prosody[:, 1]) for u in c}
+    assert all(np.all(np.isfinite(u.prosody)) for u in c)
+    assert f0["anger"] > f0["sadness"] and energy["anger"] > energy["sadness"]

@@ -148,7 +148,7 @@ def import_corpus(
                 raise InputError(f"{where}, column audio: no such file {audio_path}")
             audio = str(audio_path)
             if prosody:
-                feats = _extract(audio_path, motion.shape[0], pitch_floor, pitch_ceiling)
+                feats = _extract(audio_path, motion.shape[0], pitch_floor, pitch_ceiling, where)
         try:
             utts.append(
                 Utterance(
@@ -166,9 +166,21 @@ def import_corpus(
     return Corpus(utts, name=name or base.resolve().name or "corpus")
 
 
-def _extract(audio_path: Path, n_motion: int, floor, ceiling):
+MAX_DURATION_MISMATCH_S = 0.25
+"""Audio and head motion may differ in duration by this much plus 5 %."""
+
+
+def _extract(audio_path: Path, n_motion: int, floor, ceiling, where: str):
+    from bayeshead.features.audio import load_audio
     from bayeshead.features.derivatives import n_prosody_frames
     from bayeshead.features.prosody import extract_prosody
 
-    pro = extract_prosody(audio_path, pitch_floor=floor, pitch_ceiling=ceiling, n_frames=n_prosody_frames(n_motion))
+    audio = load_audio(audio_path)
+    motion_s = n_motion / MOTION_RATE
+    if abs(audio.duration - motion_s) > MAX_DURATION_MISMATCH_S + 0.05 * motion_s:
+        raise InputError(
+            f"{where}: audio {audio_path.name} lasts {audio.duration:.3f} s but the head motion "
+            f"{motion_s:.3f} s; expected recordings of the same utterance"
+        )
+    pro = extract_prosody(audio, pitch_floor=floor, pitch_ceiling=ceiling, n_frames=n_prosody_frames(n_motion))
     return pro.features

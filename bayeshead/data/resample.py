@@ -34,12 +34,17 @@ def check_times(times, *, where: str) -> np.ndarray:
 
 
 def warn_if_radians(angles, *, where: str) -> None:
-    """Warn when angles meant as degrees look like radians (every angle within +-pi
-    and the whole take moving by less than 0.6 units)."""
+    """Warn when angles meant as degrees look like radians: every angle within
+    +-pi and the take moving, but by less than 0.6 units (a head that moves by
+    less than 0.6 degrees in a whole take is implausible; a constant pose is not
+    flagged)."""
     a = np.asarray(angles, dtype=float)
-    if a.size and np.nanmax(np.abs(a)) <= np.pi and np.nanmax(np.ptp(a, axis=0)) < 0.6:
+    if a.size == 0:
+        return
+    span = np.nanmax(np.ptp(a, axis=0))
+    if np.nanmax(np.abs(a)) <= np.pi and 0 < span < 0.6:
         warnings.warn(
-            f"{where}: head angles span at most {np.nanmax(np.ptp(a, axis=0)):.3g} and stay within +-pi: "
+            f"{where}: head angles span at most {span:.3g} and stay within +-pi: "
             "are they radians? bayeshead expects degrees",
             BayesheadWarning,
             stacklevel=3,

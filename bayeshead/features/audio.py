@@ -1,0 +1,193 @@
+"""Reading and validating WAV audio: :class:`Audio` and :func:`load_audio`.
+
+Any sample rate and channel count is accepted; channels are mixed down to
+mono by averaging. Supported encodings are those of
+:func:`scipy.io.wavfile.read`: 8-bit unsigned, 16/24/32/64-bit signed integer
+and 32/64-bit float PCM, including ``WAVE_FORMAT_EXTENSIBLE``. Integer
+samples are scaled to full scale 1.0 (``int16 / 32768``, ``(uint8 - 128) /
+128``, 24-bit by its 32-bit left-justified container, ...), so they lie in
+``[-1, 1)``. Float samples are taken as written, full scale 1.0: values
+beyond +-1 are kept, not clipped (clipping would distort the energy).
+
+Before decoding, the RIFF chunk layout is walked (a few header reads) so that
+an empty, foreign or truncated file gets a one-line :class:`InputError`
+naming the file, rather than a decoder traceback.
+"""
+from __future__ import annotations
+
+import dataclasses
+import os
+import struct
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from bayeshead._errors import InputError
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Audio:
+    """A mono waveform.
+
+    Parameters
+    ----------
+    samples : array_like, shape (N,)
+        Waveform, full scale 1.0 (float64, finite; stored read-only).
+    sample_rate : int
+        Samples per second (Hz).
+    n_channels_in : int
+        Number of channels in the source before the mix-down.
+    path : str, optional
+        The file the audio was read from (absolute), or None.
+    """
+
+    samples: np.ndarray
+    sample_rate: int
+    n_channels_in: int = 1
+    path: str | None = None
+
+    def __post_init__(self):
+        where = self.path or "audio"
+        samples = np.array(self.samples, dtype=np.float64, copy=True)
+        if samples.ndim != 1:
+            raise InputError(f"{where}: samples must be 1-D (mono), got shape {samples.shape}")
+        if not np.all(np.isfinite(samples)):
+            raise InputError(f"{where}: samples contain NaN or inf; expected finite values")
+        samples.setflags(write=False)
+        rate = int(self.sample_rate)
+        if rate != self.sample_rate or rate <= 0:
+            raise InputError(f"{where}: sample_rate must be a positive integer in Hz, got {self.sample_rate!r}")
+        if int(self.n_channels_in) < 1:
+            raise InputError(f"{where}: n_channels_in must be >= 1, got {self.n_channels_in!r}")
+        object.__setattr__(self, "samples", samples)
+        object.__setattr__(self, "sample_rate", rate)
+        object.__setattr__(self, "n_channels_in", int(self.n_channels_in))
+        object.__setattr__(self, "path", None if self.path is None else str(self.path))
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.samples.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """Duration in seconds (``n_samples / sample_rate``)."""
+        return self.n_samples / self.sample_rate
+
+    @property
+    def name(self) -> str:
+        """The file name, or ``"<array>"`` for audio built in memory."""
+        return Path(self.path).name if self.path else "<array>"
+
+    def __repr__(self) -> str:
+        return (
+            f"Audio({self.name!r}, {self.duration:.3f} s, {self.sample_rate} Hz, "
+            f"{self.n_channels_in} channel(s) in)"
+        )
+
+
+def _check_riff(path: Path) -> None:
+    """Raise :class:`InputError` unless ``path`` looks like a complete RIFF/WAVE file."""
+    size = path.stat().st_size
+    if size == 0:
+        raise InputError(f"{path}: empty file (0 bytes); expected a WAV file")
+    with path.open("rb") as f:
+        head = f.read(12)
+        if head[:4] in (b"RIFX", b"RF64"):
+            return  # big-endian / 64-bit variants: left to the decoder
+        if len(head) < 12 or head[:4] != b"RIFF" or head[8:12] != b"WAVE":
+            if len(head) >= 4 and head[:4] == b"RIFF":
+                raise InputError(f"{path}: truncated or not a WAVE file (RIFF header of {size} bytes)")
+            raise InputError(f"{path}: not a WAV file (starts with {head[:8]!r}); expected a RIFF/WAVE header")
+        offset, seen_fmt = 12, False
+        while True:
+            f.seek(offset)
+            header = f.read(8)
+            if len(header) < 8:
+                what = "no data chunk" if seen_fmt else "no fmt chunk"
+                raise InputError(f"{path}: truncated WAV file ({what} in {size} bytes)")
+            chunk_id, chunk_size = header[:4], struct.unpack("<I", header[4:])[0]
+            available = size - offset - 8
+            if chunk_id == b"fmt ":
+                seen_fmt = True
+            elif chunk_id == b"data":
+                if not seen_fmt:
+                    raise InputError(f"{path}: malformed WAV file (data chunk before the fmt chunk)")
+                if chunk_size > available:
+                    raise InputError(
+                        f"{path}: truncated WAV file: the data chunk declares {chunk_size} bytes "
+                        f"but only {available} are present"
+                    )
+                return
+            if chunk_size > available:
+                raise InputError(f"{path}: truncated WAV file (chunk {chunk_id!r} runs past the end)")
+            offset += 8 + chunk_size + (chunk_size & 1)  # chunks are word-aligned
+
+
+def _to_float(data: np.ndarray, path: Path) -> np.ndarray:
+    """Integer or float PCM to float64 with full scale 1.0."""
+    if data.dtype == np.uint8:
+        return (data.astype(np.float64) - 128.0) / 128.0
+    if np.issubdtype(data.dtype, np.signedinteger):
+        # 24-bit arrives left-justified in int32, so one divisor per container fits all depths.
+        return data.astype(np.float64) / float(2 ** (8 * data.dtype.itemsize - 1))
+    if np.issubdtype(data.dtype, np.floating):
+        out = data.astype(np.float64)
+        if not np.all(np.isfinite(out)):
+            raise InputError(f"{path}: float WAV contains NaN or inf samples")
+        return out
+    raise InputError(f"{path}: unsupported WAV sample type {data.dtype}")
+
+
+def load_audio(path, *, expected_sample_rate: int | None = None) -> Audio:
+    """Read a WAV file as mono float64 audio.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The WAV file.
+    expected_sample_rate : int, optional
+        If given, the file's sample rate must equal it (Hz).
+
+    Returns
+    -------
+    Audio
+        ``samples`` (N,) float64 mono (channels averaged), full scale 1.0.
+
+    Raises
+    ------
+    InputError
+        Missing, empty, non-WAV, truncated or sample-less file, unsupported
+        encoding, or a sample rate other than ``expected_sample_rate``. The
+        message names the file.
+    """
+    from scipy.io import wavfile
+
+    path = Path(os.fspath(path))
+    if not path.exists():
+        raise InputError(f"{path}: audio file not found")
+    if not path.is_file():
+        raise InputError(f"{path}: not a file; expected a WAV file")
+    try:
+        _check_riff(path)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read file: {exc.strerror or exc}") from None
+    try:
+        with warnings.catch_warnings():
+            # scipy warns for every non-audio chunk (LIST, cue, ...); those are harmless.
+            warnings.simplefilter("ignore", wavfile.WavFileWarning)
+            rate, data = wavfile.read(path, mmap=False)
+    except (ValueError, struct.error, EOFError, OSError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InputError(f"{path}: cannot read WAV file: {reason}") from None
+    if data.size == 0:
+        raise InputError(f"{path}: WAV file has no samples")
+    if expected_sample_rate is not None and int(rate) != int(expected_sample_rate):
+        raise InputError(
+            f"{path}: sample rate is {int(rate)} Hz, expected {int(expected_sample_rate)} Hz"
+        )
+    samples = _to_float(data, path)
+    n_channels = 1 if samples.ndim == 1 else samples.shape[1]
+    if samples.ndim == 2:
+        samples = samples.mean(axis=1)
+    return Audio(samples, int(rate), n_channels, str(path.resolve()))
