@@ -1,0 +1,845 @@
+"""Decoding on the composite HMM: cluster models joined by a bigram (paper eq. 4-5).
+
+The decoder of Busso et al. (2007) is a connected-word recogniser. Each of the
+K head-pose clusters has a small HMM with S states (left-to-right, S = 2 by
+default); the composite HMM has the K * S states ``(k, s)``, flat index
+``k * S + s``. A path moves within model ``k`` with the model's own
+transitions, and on leaving model ``k`` from state ``s`` (probability
+``exp(log_exit[k, s])``; left-to-right: only from the last state) it enters
+model ``l != k`` with the bigram probability ``P(l | k)`` and starts in state
+``s'`` of ``l`` with ``exp(log_start[l, s'])``. The first frame is in state
+``(k, s)`` with probability ``P_0(k) * start[k, s]``. The path may end in any
+state (no end-of-utterance constraint, as in hmmlearn): a segment may be cut
+off by the end of the sentence.
+
+Only the emission log-likelihoods enter here, as a plain ``(T, K, S)`` array
+computed elsewhere from the cluster HMMs' mixtures. Everything works on plain
+arrays; the cluster models and the bigram are fitted in their own modules.
+
+One step of a recursion costs O(K S^2 + K^2) instead of the O((K S)^2) of
+the equivalent dense HMM (:meth:`CompositeHMM.dense`): the within-model
+moves, plus one max (Viterbi) or log-sum-exp (forward, backward) over the
+mass leaving each model into each other model. The time loops run in numba
+when it is installed; a dense pure-numpy recursion is the reference (tests)
+and the fallback (``engine="numpy"``).
+"""
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from bayeshead._errors import InputError
+from bayeshead._random import as_generator
+
+try:  # numba speeds up the time loops; without it the numpy engine is used.
+    import numba
+except ImportError:  # pragma: no cover - numba is installed in development
+    numba = None
+
+__all__ = ["CompositeHMM", "DecodeResult", "Posterior", "upsample_path", "HAVE_NUMBA"]
+
+HAVE_NUMBA = numba is not None
+"""Whether the numba engine is available."""
+
+Engine = Literal["auto", "numba", "numpy"]
+
+_SUM_TOL = 1e-6
+"""Tolerance on probability rows summing to one."""
+
+
+# ---------------------------------------------------------------------------
+# results
+
+
+@dataclass(frozen=True, eq=False)
+class DecodeResult:
+    """The most likely composite-state path (Viterbi).
+
+    Attributes
+    ----------
+    states : ndarray of int64, shape (T,)
+        Flat composite state ``k * S + s`` of each frame.
+    clusters : ndarray of int64, shape (T,)
+        Cluster ``k`` of each frame (``states // S``).
+    sub_states : ndarray of int64, shape (T,)
+        State ``s`` within the cluster model (``states % S``).
+    log_prob : float
+        Log weight of the best path: ``log P(O, path)`` when
+        ``grammar_scale == 1``, otherwise the same sum with the bigram terms
+        multiplied by the grammar scale (nats).
+    """
+
+    states: np.ndarray
+    clusters: np.ndarray
+    sub_states: np.ndarray
+    log_prob: float
+
+
+@dataclass(frozen=True, eq=False)
+class Posterior:
+    """Marginal posteriors from forward-backward.
+
+    Attributes
+    ----------
+    log_likelihood : float
+        ``log p(O)`` summed over all composite paths (nats). With
+        ``grammar_scale != 1`` it is the log normaliser of the scaled path
+        weights, not a probability (see :meth:`CompositeHMM.forward_backward`).
+    state_posteriors : ndarray, shape (T, K, S)
+        ``P(state_t = (k, s) | O)``; ``.reshape(T, -1)`` gives flat indices.
+        Each frame sums to one.
+    cluster_posteriors : ndarray, shape (T, K)
+        ``P(cluster_t = k | O)``, the sum of ``state_posteriors`` over ``s``.
+    """
+
+    log_likelihood: float
+    state_posteriors: np.ndarray
+    cluster_posteriors: np.ndarray
+
+
+# ---------------------------------------------------------------------------
+# the model
+
+
+@dataclass(frozen=True, eq=False)
+class CompositeHMM:
+    """K cluster HMMs joined by a bigram into one HMM over the states (k, s).
+
+    All parameters are natural logarithms of probabilities; ``-inf`` marks an
+    impossible move. They are copied to read-only float64 arrays.
+
+    Parameters
+    ----------
+    log_initial : array, shape (K,)
+        Log probability of the first cluster, ``log P_0(k)``; sums to one.
+    log_start : array, shape (K, S)
+        Log probability of entering model ``k`` in state ``s``; each row sums
+        to one (left-to-right: ``[0, -inf, ...]``).
+    log_transmat : array, shape (K, S, S)
+        Within-model transitions of each cluster model.
+    log_exit : array, shape (K, S)
+        Log probability of leaving model ``k`` from state ``s``. For every
+        ``(k, s)``, ``exp(log_transmat[k, s]).sum() + exp(log_exit[k, s])``
+        must be one.
+    log_bigram : array, shape (K, K)
+        ``log P(c_{j+1} = l | c_j = k)`` between consecutive segments; the
+        diagonal must be ``-inf`` (consecutive segments have different
+        clusters). Each row sums to one, except that a model which cannot
+        exit (all ``log_exit[k] == -inf``) may have an empty row.
+    grammar_scale : float, default 1
+        Weight ``g >= 0`` multiplying ``log_bigram`` (the bigram weight of
+        speech recognition). With ``g != 1`` the composite "transition
+        matrix" is no longer normalised; see :meth:`forward_backward`.
+
+    Notes
+    -----
+    The composite transition from ``(k, s)`` to ``(l, s')`` is
+    ``transmat[k, s, s']`` when ``l == k`` and
+    ``exit[k, s] * bigram[k, l] ** g * start[l, s']`` when ``l != k``; the
+    initial probability of ``(k, s)`` is ``initial[k] * start[k, s]``.
+    Because the bigram diagonal is zero each dense entry comes from exactly one
+    route, so a path's log weight is the plain sum of the terms it uses, and
+    Viterbi on the structure equals Viterbi on :meth:`dense`.
+    """
+
+    log_initial: np.ndarray
+    log_start: np.ndarray
+    log_transmat: np.ndarray
+    log_exit: np.ndarray
+    log_bigram: np.ndarray
+    grammar_scale: float = 1.0
+
+    def __post_init__(self):
+        init = _as_log_array("log_initial", self.log_initial, ndim=1)
+        K = init.shape[0]
+        if K < 1:
+            raise InputError("log_initial: expected at least one cluster, got shape (0,)")
+        start = _as_log_array("log_start", self.log_start, ndim=2)
+        if start.shape[0] != K or start.shape[1] < 1:
+            raise InputError(f"log_start: expected shape ({K}, S) with S >= 1, got {start.shape}")
+        S = start.shape[1]
+        trans = _as_log_array("log_transmat", self.log_transmat, ndim=3)
+        if trans.shape != (K, S, S):
+            raise InputError(f"log_transmat: expected shape ({K}, {S}, {S}), got {trans.shape}")
+        exit_ = _as_log_array("log_exit", self.log_exit, ndim=2)
+        if exit_.shape != (K, S):
+            raise InputError(f"log_exit: expected shape ({K}, {S}), got {exit_.shape}")
+        bigram = _as_log_array("log_bigram", self.log_bigram, ndim=2)
+        if bigram.shape != (K, K):
+            raise InputError(f"log_bigram: expected shape ({K}, {K}), got {bigram.shape}")
+        g = self.grammar_scale
+        if isinstance(g, bool) or not isinstance(g, numbers.Real) or not np.isfinite(g) or g < 0:
+            raise InputError(f"grammar_scale: expected a finite number >= 0, got {g!r}")
+
+        _check_sums("log_initial", np.exp(init).sum(), "the probabilities")
+        _check_sums("log_start", np.exp(start).sum(axis=1), "row k={}")
+        _check_sums(
+            "log_transmat + log_exit",
+            np.exp(trans).sum(axis=2) + np.exp(exit_),
+            "row (k, s)={}",
+        )
+        diag = np.diagonal(bigram)
+        if np.any(diag != -np.inf):
+            k = int(np.flatnonzero(diag != -np.inf)[0])
+            raise InputError(
+                f"log_bigram: the diagonal must be -inf (consecutive segments have different "
+                f"clusters), got log_bigram[{k}, {k}] = {diag[k]}"
+            )
+        can_exit = np.any(exit_ > -np.inf, axis=1)
+        row_sums = np.exp(bigram).sum(axis=1)
+        _check_sums("log_bigram", np.where(can_exit, row_sums, 1.0), "row k={} (a model that can exit)")
+
+        object.__setattr__(self, "log_initial", init)
+        object.__setattr__(self, "log_start", start)
+        object.__setattr__(self, "log_transmat", trans)
+        object.__setattr__(self, "log_exit", exit_)
+        object.__setattr__(self, "log_bigram", bigram)
+        object.__setattr__(self, "grammar_scale", float(g))
+
+    # -- sizes -------------------------------------------------------------
+
+    @property
+    def n_clusters(self) -> int:
+        """Number of cluster models K."""
+        return self.log_start.shape[0]
+
+    @property
+    def n_sub_states(self) -> int:
+        """States per cluster model S."""
+        return self.log_start.shape[1]
+
+    @property
+    def n_states(self) -> int:
+        """Composite states K * S."""
+        return self.n_clusters * self.n_sub_states
+
+    # -- equivalent flat HMM -------------------------------------------------
+
+    def dense(self) -> tuple[np.ndarray, np.ndarray]:
+        """The equivalent flat HMM over the K * S states ``k * S + s``.
+
+        Returns
+        -------
+        log_startprob : ndarray, shape (K * S,)
+        log_transmat : ndarray, shape (K * S, K * S)
+            Rows sum to one only when ``grammar_scale == 1``.
+        """
+        K, S = self.n_clusters, self.n_sub_states
+        gb = self._scaled_bigram()
+        # block (k, l): exit[k, s] + g * bigram[k, l] + start[l, s']
+        blocks = (
+            self.log_exit[:, None, :, None]
+            + gb[:, :, None, None]
+            + self.log_start[None, :, None, :]
+        )
+        idx = np.arange(K)
+        blocks[idx, idx] = self.log_transmat
+        log_transmat = blocks.transpose(0, 2, 1, 3).reshape(K * S, K * S)
+        log_startprob = (self.log_initial[:, None] + self.log_start).reshape(K * S)
+        return log_startprob, log_transmat
+
+    def _scaled_bigram(self) -> np.ndarray:
+        # g * (-inf) must stay -inf, also for g = 0 (0 * -inf would be nan).
+        b = self.log_bigram
+        return np.where(b == -np.inf, -np.inf, self.grammar_scale * np.where(b == -np.inf, 0.0, b))
+
+    def _kernel_args(self):
+        log_init_flat = np.ascontiguousarray(self.log_initial[:, None] + self.log_start)
+        return (
+            log_init_flat,
+            np.ascontiguousarray(self.log_start),
+            np.ascontiguousarray(self.log_transmat),
+            np.ascontiguousarray(self.log_exit),
+            np.ascontiguousarray(self._scaled_bigram()),
+        )
+
+    # -- inference -----------------------------------------------------------
+
+    def viterbi(self, log_emissions, *, engine: Engine = "auto") -> DecodeResult:
+        """Most likely composite-state path, argmax over paths of P(O | path) P(path).
+
+        Parameters
+        ----------
+        log_emissions : array, shape (T, K, S)
+            ``log p(o_t | state (k, s))`` per frame (nats), T >= 1.
+        engine : {"auto", "numba", "numpy"}
+            ``"numba"``: the structured O(K S^2 + K^2) recursion compiled with
+            numba; ``"numpy"``: the dense O((K S)^2) recursion in numpy (the
+            reference). ``"auto"`` takes numba when it is installed.
+
+        Returns
+        -------
+        DecodeResult
+
+        Raises
+        ------
+        InputError
+            Wrong shape, NaN or +inf emissions, a frame that is impossible in
+            every state, or an observation sequence no path can produce.
+        """
+        em = self._check_emissions(log_emissions)
+        if _use_numba(engine):
+            log_prob, states = _viterbi_numba(*self._kernel_args(), em)
+        else:
+            log_prob, states = _viterbi_dense(*self.dense(), em.reshape(em.shape[0], -1))
+        if log_prob == -np.inf:
+            raise InputError(
+                "log_emissions: no composite path has non-zero probability (every path meets "
+                "a state that is impossible at its frame or a forbidden transition)"
+            )
+        S = self.n_sub_states
+        states = _readonly(states.astype(np.int64))
+        return DecodeResult(
+            states=states,
+            clusters=_readonly(states // S),
+            sub_states=_readonly(states % S),
+            log_prob=float(log_prob),
+        )
+
+    def forward_backward(self, log_emissions, *, engine: Engine = "auto") -> Posterior:
+        """Marginal posteriors of the composite states and clusters, in log space.
+
+        Parameters
+        ----------
+        log_emissions : array, shape (T, K, S)
+            ``log p(o_t | state (k, s))`` per frame (nats), T >= 1.
+        engine : {"auto", "numba", "numpy"}
+            As in :meth:`viterbi`.
+
+        Returns
+        -------
+        Posterior
+
+        Notes
+        -----
+        With ``grammar_scale = g != 1`` the composite transitions do not sum to
+        one. They are *not* renormalised: forward-backward gives the exact
+        marginals of the distribution over paths proportional to the weights
+        Viterbi maximises,
+        ``q(c | O) ∝ p(O | c) P_0 prod(transitions) prod(bigram ** g)``,
+        so the Viterbi path is the mode of the distribution that
+        :meth:`sample` draws from. ``log_likelihood`` is then ``log`` of the
+        normaliser of ``q``, not ``log p(O)``. (Renormalising each bigram row
+        after scaling would change the prior and move the MAP path.)
+
+        The recursions stay in log space (no scaling), so long sequences
+        (36 000 frames) neither underflow nor lose states whose emissions are
+        far below the frame's best.
+        """
+        em = self._check_emissions(log_emissions)
+        T, K, S = em.shape
+        if _use_numba(engine):
+            args = self._kernel_args()
+            log_alpha, _ = _forward_numba(*args, em)
+            log_beta = _backward_numba(*args, em)
+        else:
+            log_start, log_trans = self.dense()
+            flat = em.reshape(T, -1)
+            log_alpha = _forward_dense(log_start, log_trans, flat).reshape(T, K, S)
+            log_beta = _backward_dense(log_trans, flat).reshape(T, K, S)
+        log_lik = _logsumexp(log_alpha[-1].ravel(), axis=0)
+        self._raise_if_impossible(log_lik, log_alpha)
+        log_gamma = (log_alpha + log_beta).reshape(T, -1)
+        # Normalise each frame by its own sum (equal to log_lik up to rounding).
+        log_gamma -= _logsumexp(log_gamma, axis=1)[:, None]
+        gamma = np.exp(log_gamma).reshape(T, K, S)
+        return Posterior(
+            log_likelihood=float(log_lik),
+            state_posteriors=_readonly(gamma),
+            cluster_posteriors=_readonly(gamma.sum(axis=2)),
+        )
+
+    def sample(
+        self,
+        log_emissions,
+        n_samples: int,
+        *,
+        temperature: float = 1.0,
+        rng=None,
+        engine: Engine = "auto",
+    ) -> np.ndarray:
+        """Composite-state paths drawn from the posterior by forward filtering, backward sampling.
+
+        One forward pass, then all ``n_samples`` backward draws together.
+
+        Parameters
+        ----------
+        log_emissions : array, shape (T, K, S)
+            ``log p(o_t | state (k, s))`` per frame (nats), T >= 1.
+        n_samples : int
+            Number of paths (>= 0).
+        temperature : float, default 1
+            ``tau > 0``. The emissions are tempered by ``1 / tau``: the paths
+            are exact draws from ``q_tau(c | O) ∝ P(c) p(O | c) ** (1 / tau)``,
+            where ``P(c)`` is the composite prior over state paths (bigram
+            scaled by ``grammar_scale``). ``tau = 1`` is the posterior
+            ``P(c | O)``; ``tau > 1`` flattens the likelihood (a "power
+            likelihood", e.g. to discount evidence from strongly
+            autocorrelated 60 Hz frames counted as independent), and
+            ``tau -> inf`` gives the prior. This is *not* ``P(c | O) ** (1/tau)``:
+            the prior is not tempered, so ``tau -> 0`` concentrates on the
+            paths of highest ``p(O | c)`` among those with ``P(c) > 0``, not on
+            the Viterbi path. ``sample(E, n, temperature=tau)`` equals
+            ``sample(E / tau, n)``.
+        rng : Generator, int, SeedSequence or None
+            Source of randomness (one uniform per sample and frame, drawn as
+            ``rng.random((n_samples, T))``).
+        engine : {"auto", "numba", "numpy"}
+            As in :meth:`viterbi`. Both engines turn the same uniforms into
+            the same paths (up to last-bit differences between numpy's and
+            numba's ``exp``).
+
+        Returns
+        -------
+        ndarray of int64, shape (n_samples, T)
+            Flat states ``k * S + s``; clusters are ``paths // S``.
+        """
+        if isinstance(n_samples, bool) or not isinstance(n_samples, numbers.Integral) or n_samples < 0:
+            raise InputError(f"n_samples: expected a non-negative integer, got {n_samples!r}")
+        t = temperature
+        if isinstance(t, bool) or not isinstance(t, numbers.Real) or not np.isfinite(t) or t <= 0:
+            raise InputError(f"temperature: expected a finite number > 0, got {t!r}")
+        em = self._check_emissions(log_emissions)
+        if t != 1:
+            em = em / float(t)
+        T, K, S = em.shape
+        uniforms = as_generator(rng).random((int(n_samples), T))
+        log_init, start, trans, exit_, gb = self._kernel_args()
+        numba_engine = _use_numba(engine)
+        if numba_engine:
+            log_alpha, log_entry = _forward_numba(log_init, start, trans, exit_, gb, em)
+        else:
+            log_start, log_trans = self.dense()
+            log_alpha = _forward_dense(log_start, log_trans, em.reshape(T, -1)).reshape(T, K, S)
+            log_entry = _entry_log_mass(log_alpha, exit_, gb)
+        self._raise_if_impossible(_logsumexp(log_alpha[-1].ravel(), axis=0), log_alpha)
+        if numba_engine:
+            return _ffbs_numba(log_alpha, log_entry, start, trans, exit_, gb, uniforms)
+        return _ffbs_numpy(log_alpha, log_entry, start, trans, exit_, gb, uniforms)
+
+    # -- checks ----------------------------------------------------------------
+
+    def _check_emissions(self, log_emissions) -> np.ndarray:
+        try:
+            em = np.asarray(log_emissions, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InputError(f"log_emissions: expected a numeric array, got {type(log_emissions).__name__}") from exc
+        K, S = self.n_clusters, self.n_sub_states
+        if em.ndim != 3 or em.shape[1:] != (K, S):
+            raise InputError(f"log_emissions: expected shape (T, {K}, {S}), got {em.shape}")
+        if em.shape[0] == 0:
+            raise InputError(f"log_emissions: expected at least one frame, got shape {em.shape}")
+        bad = np.isnan(em) | (em == np.inf)
+        if bad.any():
+            t, k, s = (int(i) for i in np.argwhere(bad)[0])
+            raise InputError(
+                f"log_emissions: expected finite log-likelihoods or -inf, got {em[t, k, s]} "
+                f"at frame {t}, state ({k}, {s})"
+            )
+        dead = ~np.any(em.reshape(em.shape[0], -1) > -np.inf, axis=1)
+        if dead.any():
+            t = int(np.flatnonzero(dead)[0])
+            raise InputError(
+                f"log_emissions: frame {t} is impossible in every state (all -inf); "
+                "the observation cannot be explained by the model"
+            )
+        return np.ascontiguousarray(em)
+
+    @staticmethod
+    def _raise_if_impossible(log_lik: float, log_alpha: np.ndarray) -> None:
+        if log_lik > -np.inf:
+            return
+        alive = np.any(log_alpha.reshape(log_alpha.shape[0], -1) > -np.inf, axis=1)
+        t = int(np.argmin(alive))
+        raise InputError(
+            f"log_emissions: no composite path reaches frame {t} with non-zero probability "
+            "(the states possible there cannot be reached from the earlier frames)"
+        )
+
+
+# ---------------------------------------------------------------------------
+# 60 Hz -> 120 Hz
+
+
+def upsample_path(path, n_frames: int, *, factor: int = 2) -> np.ndarray:
+    """Bring a decoded label path from the prosody rate to the motion rate.
+
+    Frame ``i`` of ``path`` covers frames ``factor * i`` ... ``factor * i +
+    factor - 1`` of the output (60 Hz -> 120 Hz with ``factor = 2``); the
+    result is cut to ``n_frames``, or extended by holding the last label.
+
+    Parameters
+    ----------
+    path : array of int, shape (T',)
+        Labels (clusters or states) at the low rate.
+    n_frames : int
+        Length of the output (>= 0).
+    factor : int, default 2
+        Ratio of the two frame rates.
+
+    Returns
+    -------
+    ndarray of int64, shape (n_frames,)
+    """
+    p = np.asarray(path)
+    if p.ndim != 1 or (p.size and not np.issubdtype(p.dtype, np.integer)):
+        raise InputError(f"path: expected a 1-D integer array, got dtype {p.dtype} and shape {p.shape}")
+    for name, v, low in (("n_frames", n_frames, 0), ("factor", factor, 1)):
+        if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < low:
+            raise InputError(f"{name}: expected an integer >= {low}, got {v!r}")
+    if n_frames == 0:
+        return np.zeros(0, dtype=np.int64)
+    if p.size == 0:
+        raise InputError(f"path: expected at least one label to fill {n_frames} frames, got an empty path")
+    out = np.repeat(p.astype(np.int64), factor)[:n_frames]
+    if out.size < n_frames:
+        out = np.concatenate([out, np.full(n_frames - out.size, out[-1], dtype=np.int64)])
+    return out
+
+
+# ---------------------------------------------------------------------------
+# helpers
+
+
+def _as_log_array(name: str, value, *, ndim: int) -> np.ndarray:
+    try:
+        a = np.array(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{name}: expected a numeric array, got {type(value).__name__}") from exc
+    if a.ndim != ndim:
+        raise InputError(f"{name}: expected a {ndim}-D array, got shape {a.shape}")
+    bad = np.isnan(a) | (a == np.inf)
+    if bad.any():
+        where = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise InputError(f"{name}: expected log probabilities (finite or -inf), got {a[where]} at {where}")
+    a.setflags(write=False)
+    return a
+
+
+def _check_sums(name: str, sums: np.ndarray, label: str) -> None:
+    """Raise unless every entry of ``sums`` is within _SUM_TOL of one."""
+    sums = np.atleast_1d(np.asarray(sums, dtype=np.float64))
+    err = np.abs(sums - 1.0)
+    if np.any(err > _SUM_TOL):
+        where = np.unravel_index(int(np.argmax(err)), sums.shape)
+        where = int(where[0]) if len(where) == 1 else tuple(int(i) for i in where)
+        raise InputError(f"{name}: {label.format(where)} must sum to 1, got {float(sums[where])!r}")
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a.setflags(write=False)
+    return a
+
+
+def _use_numba(engine: str) -> bool:
+    if engine == "auto":
+        return HAVE_NUMBA
+    if engine == "numba":
+        if not HAVE_NUMBA:
+            raise InputError("engine: 'numba' was requested but numba is not installed")
+        return True
+    if engine == "numpy":
+        return False
+    raise InputError(f"engine: expected 'auto', 'numba' or 'numpy', got {engine!r}")
+
+
+def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
+    """log(sum(exp(a))) along ``axis``, -inf for empty mass, without warnings."""
+    m = np.max(a, axis=axis, keepdims=True)
+    m = np.where(m > -np.inf, m, 0.0)
+    s = np.sum(np.exp(a - m), axis=axis)
+    m = np.squeeze(m, axis=axis)
+    return np.where(s > 0, m + np.log(np.where(s > 0, s, 1.0)), -np.inf)
+
+
+# ---------------------------------------------------------------------------
+# numpy engine: dense recursions (the reference) and vectorised FFBS
+
+
+def _viterbi_dense(log_startprob, log_transmat, em):
+    """Dense Viterbi; ``em`` (T, N). Returns (log_prob, states)."""
+    T, N = em.shape
+    back = np.empty((T, N), dtype=np.int64)
+    delta = log_startprob + em[0]
+    cols = np.arange(N)
+    for t in range(1, T):
+        scores = delta[:, None] + log_transmat
+        back[t] = np.argmax(scores, axis=0)
+        delta = scores[back[t], cols] + em[t]
+    states = np.empty(T, dtype=np.int64)
+    states[-1] = int(np.argmax(delta))
+    for t in range(T - 1, 0, -1):
+        states[t - 1] = back[t, states[t]]
+    return float(delta[states[-1]]), states
+
+
+def _forward_dense(log_startprob, log_transmat, em):
+    """Dense log forward lattice, shape (T, N)."""
+    T, N = em.shape
+    alpha = np.empty((T, N))
+    alpha[0] = log_startprob + em[0]
+    for t in range(1, T):
+        alpha[t] = _logsumexp(alpha[t - 1][:, None] + log_transmat, axis=0) + em[t]
+    return alpha
+
+
+def _backward_dense(log_transmat, em):
+    """Dense log backward lattice, shape (T, N)."""
+    T, N = em.shape
+    beta = np.zeros((T, N))
+    for t in range(T - 2, -1, -1):
+        beta[t] = _logsumexp(log_transmat + (em[t + 1] + beta[t + 1])[None, :], axis=1)
+    return beta
+
+
+def _entry_log_mass(log_alpha, log_exit, gb):
+    """``log_entry[t, l]``: forward mass leaving frame t to enter model l at t + 1."""
+    exit_mass = _logsumexp(log_alpha + log_exit[None], axis=2)  # (T, K)
+    return _logsumexp(exit_mass[:, :, None] + gb[None], axis=1)
+
+
+def _categorical(logw: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse-CDF draw per row of ``logw`` (n, m) with uniforms ``u`` (n,).
+
+    The arithmetic (max shift, exp, sequential cumulative sum, ``u * total``)
+    is the same as :func:`_categorical_nb`, so both engines agree.
+    """
+    m = np.max(logw, axis=1, keepdims=True)
+    w = np.exp(logw - np.where(m > -np.inf, m, 0.0))
+    cum = np.cumsum(w, axis=1)
+    target = u * cum[:, -1]
+    above = cum > target[:, None]
+    idx = np.argmax(above, axis=1)
+    # u * total can round up to total: take the last state with weight.
+    none = ~above.any(axis=1)
+    if none.any():
+        idx[none] = w.shape[1] - 1 - np.argmax(w[none, ::-1] > 0, axis=1)
+    residual = np.where(idx > 0, target - np.take_along_axis(cum, np.maximum(idx - 1, 0)[:, None], 1)[:, 0], target)
+    chosen_w = np.take_along_axis(w, idx[:, None], 1)[:, 0]
+    return idx, residual / chosen_w
+
+
+def _ffbs_numpy(log_alpha, log_entry, log_start, log_trans, log_exit, gb, uniforms):
+    """Backward sampling, vectorised over the samples (see :func:`_ffbs_numba`)."""
+    n, T = uniforms.shape
+    _, K, S = log_alpha.shape
+    out = np.empty((n, T), dtype=np.int64)
+    if n == 0:
+        return out
+    z, _ = _categorical(np.broadcast_to(log_alpha[-1].reshape(1, -1), (n, K * S)), uniforms[:, -1])
+    out[:, -1] = z
+    for t in range(T - 2, -1, -1):
+        l, s2 = z // S, z % S
+        cand = np.empty((n, S + 1))
+        cand[:, :S] = log_alpha[t][l] + log_trans[l, :, s2]
+        cand[:, S] = log_entry[t, l] + log_start[l, s2]
+        idx, frac = _categorical(cand, uniforms[:, t])
+        z = l * S + idx
+        enter = idx == S
+        if enter.any():
+            # Which model and state the path left: weights alpha + exit + g log P(l | k).
+            base = log_alpha[t] + log_exit  # (K, S)
+            le = l[enter]
+            w = base[None] + gb[:, le].T[:, :, None]  # (n_enter, K, S)
+            k_s, _ = _categorical(w.reshape(le.size, K * S), frac[enter])
+            z[enter] = k_s
+        out[:, t] = z
+    return out
+
+
+# ---------------------------------------------------------------------------
+# numba engine: structured recursions, O(K S^2 + K^2) per frame
+
+if HAVE_NUMBA:
+
+    @numba.njit(cache=True)
+    def _lse(buf, n):
+        m = -np.inf
+        for i in range(n):
+            if buf[i] > m:
+                m = buf[i]
+        if m == -np.inf:
+            return -np.inf
+        acc = 0.0
+        for i in range(n):
+            acc += np.exp(buf[i] - m)
+        return m + np.log(acc)
+
+    @numba.njit(cache=True)
+    def _viterbi_numba(log_init, log_start, log_trans, log_exit, gb, em):
+        # The forward sweep keeps only the scores delta (T, K, S); back-pointers
+        # are recomputed for the T states of the path during backtracking, which
+        # keeps the O(K^2) entry step a branch-free (max, +) product.
+        T, K, S = em.shape
+        delta = np.empty((T, K, S))
+        exit_best = np.empty(K)
+        enter = np.empty(K)
+        for k in range(K):
+            for s in range(S):
+                delta[0, k, s] = log_init[k, s] + em[0, k, s]
+        for t in range(1, T):
+            for k in range(K):
+                best = -np.inf
+                for s in range(S):
+                    v = delta[t - 1, k, s] + log_exit[k, s]
+                    best = v if v > best else best
+                exit_best[k] = best
+            enter[:] = -np.inf
+            for k in range(K):
+                e = exit_best[k]
+                for l in range(K):
+                    v = e + gb[k, l]  # gb[l, l] = -inf
+                    enter[l] = v if v > enter[l] else enter[l]
+            for l in range(K):
+                for s2 in range(S):
+                    best = enter[l] + log_start[l, s2]
+                    for s in range(S):
+                        v = delta[t - 1, l, s] + log_trans[l, s, s2]
+                        best = v if v > best else best
+                    delta[t, l, s2] = best + em[t, l, s2]
+        best = -np.inf
+        last = 0
+        for k in range(K):
+            for s in range(S):
+                if delta[T - 1, k, s] > best:
+                    best = delta[T - 1, k, s]
+                    last = k * S + s
+        states = np.empty(T, dtype=np.int64)
+        states[T - 1] = last
+        for t in range(T - 1, 0, -1):
+            l = states[t] // S
+            s2 = states[t] % S
+            # Same sums as the sweep, so the winner is found again exactly;
+            # ties go to the within-model move, then to the lowest index.
+            top = -np.inf
+            arg = l * S
+            for s in range(S):
+                v = delta[t - 1, l, s] + log_trans[l, s, s2]
+                if v > top:
+                    top = v
+                    arg = l * S + s
+            for k in range(K):
+                if k == l:
+                    continue
+                for s in range(S):
+                    v = (delta[t - 1, k, s] + log_exit[k, s] + gb[k, l]) + log_start[l, s2]
+                    if v > top:
+                        top = v
+                        arg = k * S + s
+            states[t - 1] = arg
+        return best, states
+
+    @numba.njit(cache=True)
+    def _forward_numba(log_init, log_start, log_trans, log_exit, gb, em):
+        T, K, S = em.shape
+        alpha = np.empty((T, K, S))
+        entry = np.full((T, K), -np.inf)
+        exit_mass = np.empty(K)
+        buf = np.empty(max(K, S + 1))
+        for k in range(K):
+            for s in range(S):
+                alpha[0, k, s] = log_init[k, s] + em[0, k, s]
+        for t in range(1, T):
+            for k in range(K):
+                for s in range(S):
+                    buf[s] = alpha[t - 1, k, s] + log_exit[k, s]
+                exit_mass[k] = _lse(buf, S)
+            for l in range(K):
+                for k in range(K):
+                    buf[k] = exit_mass[k] + gb[k, l]  # gb[l, l] = -inf
+                ent = _lse(buf, K)
+                entry[t - 1, l] = ent
+                for s2 in range(S):
+                    for s in range(S):
+                        buf[s] = alpha[t - 1, l, s] + log_trans[l, s, s2]
+                    buf[S] = ent + log_start[l, s2]
+                    alpha[t, l, s2] = _lse(buf, S + 1) + em[t, l, s2]
+        return alpha, entry
+
+    @numba.njit(cache=True)
+    def _backward_numba(log_init, log_start, log_trans, log_exit, gb, em):
+        T, K, S = em.shape
+        beta = np.zeros((T, K, S))
+        phi = np.empty((K, S))
+        into = np.empty(K)
+        buf = np.empty(max(K, S + 1))
+        for t in range(T - 2, -1, -1):
+            for l in range(K):
+                for s2 in range(S):
+                    phi[l, s2] = em[t + 1, l, s2] + beta[t + 1, l, s2]
+                    buf[s2] = log_start[l, s2] + phi[l, s2]
+                into[l] = _lse(buf, S)
+            for k in range(K):
+                for l in range(K):
+                    buf[l] = gb[k, l] + into[l]
+                out = _lse(buf, K)
+                for s in range(S):
+                    for s2 in range(S):
+                        buf[s2] = log_trans[k, s, s2] + phi[k, s2]
+                    buf[S] = log_exit[k, s] + out
+                    beta[t, k, s] = _lse(buf, S + 1)
+        return beta
+
+    @numba.njit(cache=True)
+    def _categorical_nb(buf, n, u, w):
+        """Inverse-CDF draw from log weights buf[:n]; returns (index, residual fraction)."""
+        m = -np.inf
+        for i in range(n):
+            if buf[i] > m:
+                m = buf[i]
+        shift = m if m > -np.inf else 0.0
+        total = 0.0
+        for i in range(n):
+            w[i] = np.exp(buf[i] - shift)
+            total += w[i]
+        target = u * total
+        cum = 0.0
+        for i in range(n):
+            prev = cum
+            cum += w[i]
+            if cum > target:
+                return i, (target - prev) / w[i]
+        for i in range(n - 1, -1, -1):  # u * total rounded up to total
+            if w[i] > 0:
+                prev = 0.0
+                for j in range(i):
+                    prev += w[j]
+                return i, (target - prev) / w[i]
+        return n - 1, 0.0
+
+    @numba.njit(cache=True)
+    def _ffbs_numba(log_alpha, log_entry, log_start, log_trans, log_exit, gb, uniforms):
+        n, T = uniforms.shape
+        _, K, S = log_alpha.shape
+        out = np.empty((n, T), dtype=np.int64)
+        buf = np.empty(K * S + S + 1)
+        w = np.empty(K * S + S + 1)
+        for i in range(n):
+            for k in range(K):
+                for s in range(S):
+                    buf[k * S + s] = log_alpha[T - 1, k, s]
+            z, _ = _categorical_nb(buf, K * S, uniforms[i, T - 1], w)
+            out[i, T - 1] = z
+            for t in range(T - 2, -1, -1):
+                l = z // S
+                s2 = z % S
+                # Predecessor of (l, s2): a state of l, or "entered l" (last slot).
+                for s in range(S):
+                    buf[s] = log_alpha[t, l, s] + log_trans[l, s, s2]
+                buf[S] = log_entry[t, l] + log_start[l, s2]
+                idx, frac = _categorical_nb(buf, S + 1, uniforms[i, t], w)
+                if idx < S:
+                    z = l * S + idx
+                else:
+                    for k in range(K):
+                        for s in range(S):
+                            buf[k * S + s] = (log_alpha[t, k, s] + log_exit[k, s]) + gb[k, l]
+                    z, _ = _categorical_nb(buf, K * S, frac, w)
+                out[i, t] = z
+        return out
+
+else:  # pragma: no cover
+    _viterbi_numba = _forward_numba = _backward_numba = _ffbs_numba = None
