@@ -103,3 +103,19 @@ def test_sign_continuous(rng):
 def test_unwrap_degrees():
     a = np.array([170.0, 179.0, -179.0, -170.0])
     np.testing.assert_allclose(unwrap_degrees(a), [170, 179, 181, 190])
+
+
+@settings(max_examples=200, deadline=None)
+@given(angles)
+def test_closed_forms_match_scipy(a):
+    a = np.array(a)
+    rot = Rotation.from_euler("XYZ", a, degrees=True)
+    q = euler_to_quat(a)
+    assert min(np.abs(q - rot.as_quat(scalar_first=True)).max(), np.abs(q + rot.as_quat(scalar_first=True)).max()) < 1e-12
+    np.testing.assert_allclose(quat_to_euler(rot.as_quat(scalar_first=True)), rot.as_euler("XYZ", degrees=True), atol=1e-7)
+
+
+def test_unwrap_matches_numpy(rng):
+    a = np.cumsum(rng.normal(scale=60, size=(300, 3)), axis=0)
+    wrapped = (a + 180) % 360 - 180
+    np.testing.assert_allclose(unwrap_degrees(wrapped), np.unwrap(wrapped, period=360, axis=0), atol=1e-9)
