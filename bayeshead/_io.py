@@ -14,6 +14,18 @@ from pathlib import Path
 from bayeshead._errors import InputError
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _default_mode(path: Path, *, directory: bool) -> None:
+    """Give a temp file/folder the permissions a plain open()/mkdir() would (mkstemp uses 0600)."""
+    with contextlib.suppress(OSError):
+        os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
+
+
 @contextlib.contextmanager
 def atomic_path(path, *, force: bool = True, suffix: str | None = None):
     """Yield a temporary path beside ``path``; move it onto ``path`` on success.
@@ -39,6 +51,7 @@ def atomic_path(path, *, force: bool = True, suffix: str | None = None):
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=parent)
     os.close(fd)
     tmp = Path(tmp)
+    _default_mode(tmp, directory=False)
     try:
         yield tmp
         os.replace(tmp, path)
@@ -82,6 +95,7 @@ def atomic_dir(path, *, force: bool = False):
     if not parent.is_dir():
         raise InputError(f"{path}: parent folder {parent} does not exist")
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
+    _default_mode(tmp, directory=True)
     try:
         yield tmp
         if path.exists():

@@ -36,17 +36,21 @@ def cmd_corpus_synth(args) -> int:
     from bayeshead.synthetic import generate_corpus
 
     _check_new(args.output, args.force)
-    corpus = generate_corpus(
+    result = generate_corpus(
         n_sentences=args.sentences,
         n_speakers=args.speakers,
         with_markers=args.markers,
         marker_noise_mm=args.marker_noise,
         rng=args.seed,
+        return_truth=args.wav_dir is not None,
     )
     if args.wav_dir is not None:
         from bayeshead.synthetic.audio import write_corpus_wavs
 
-        corpus = write_corpus_wavs(corpus, args.wav_dir, force=args.force)
+        args.wav_dir.mkdir(parents=True, exist_ok=True)
+        corpus = write_corpus_wavs(result, args.wav_dir, force=args.force, rng=args.seed)
+    else:
+        corpus = result
     save_corpus(corpus, args.output, force=args.force)
     _say(f"wrote {args.output}: {len(corpus)} utterances (seed {args.seed})")
     return 0
