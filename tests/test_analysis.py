@@ -461,13 +461,31 @@ def test_importing_analysis_leaves_matplotlib_alone():
     assert out.stdout.strip() == "False"
 
 
-def test_synthetic_corpus_emotional_more_active_than_neutral():
-    synthetic = pytest.importorskip("bayeshead.synthetic")
-    if not hasattr(synthetic, "generate_corpus"):
-        pytest.skip("bayeshead.synthetic.generate_corpus is not available yet")
-    corpus = synthetic.generate_corpus(n_sentences=12, rng=3)
+def test_shipped_synthetic_corpus_reproduces_ground_truth_trends():
+    """Table I on data_synthetic/corpus.nc against the generator's known trends.
+
+    Margins are z-scores from the table's own standard errors (jackknife over
+    sentences for the motion coefficient, sd/sqrt(n) for the CCA mean,
+    binomial for the LDA rate), so they scale with the corpus size.
+    """
+    from bayeshead.demo import load_demo_corpus
+
+    corpus, _ = load_demo_corpus()
     table = table_one(corpus)
-    neutral = table["neutral"].motion_coefficient
-    for e in ("sadness", "happiness", "anger"):
-        if e in table.rows:
-            assert np.all(table[e].motion_coefficient > neutral), e
+    neu = table["neutral"]
+
+    def z(a, b, angle):
+        diff = a.motion_coefficient[angle] - b.motion_coefficient[angle]
+        return diff / np.hypot(a.motion_coefficient_se[angle], b.motion_coefficient_se[angle])
+
+    for e in ("happiness", "anger"):
+        for angle in range(3):  # large gaps in the generator: every angle
+            assert z(table[e], neu, angle) > 2.33, (e, angle)
+        assert z(table[e], table["sadness"], 0) > 2.33, e  # sadness below happy/angry (pitch)
+    assert z(table["sadness"], neu, 0) > 2.33  # sadness above neutral (pitch, the large axis)
+    for e in corpus.emotions:
+        row = table[e]
+        assert abs(row.cca_mean - 0.7) < 4 * row.cca_std / np.sqrt(row.n_sentences), e
+        assert row.velocity_mean > neu.velocity_mean or e == "neutral"
+    n = len(corpus)
+    assert table.discriminant.average > 0.25 + 4 * np.sqrt(0.25 * 0.75 / n)

@@ -89,3 +89,37 @@ def test_failed_import_leaves_no_output(tmp_path):
     assert r.returncode == 1 and "row 1, column emotion" in r.stderr
     assert not (tmp_path / "out.nc").exists()
     assert [x.name for x in tmp_path.iterdir()] == ["d"]
+
+
+def test_corpus_synth_is_deterministic(tmp_path):
+    a, b, c = tmp_path / "a.nc", tmp_path / "b.nc", tmp_path / "c.nc"
+    assert main(["corpus", "synth", "-o", str(a), "--sentences", "3", "--seed", "5"]) == 0
+    assert main(["corpus", "synth", "-o", str(b), "--sentences", "3", "--seed", "5"]) == 0
+    assert main(["corpus", "synth", "-o", str(c), "--sentences", "3", "--seed", "6"]) == 0
+    assert load_corpus(a) == load_corpus(b)
+    assert load_corpus(a) != load_corpus(c)
+    assert main(["corpus", "synth", "-o", str(a), "--sentences", "3"]) == 1  # exists, no --force
+
+
+def test_corpus_synth_with_wavs(tmp_path):
+    out = tmp_path / "c.nc"
+    assert main(["corpus", "synth", "-o", str(out), "--sentences", "1", "--wav-dir", str(tmp_path / "wav")]) == 0
+    corpus = load_corpus(out)
+    assert all(u.audio is not None and u.audio.endswith(".wav") for u in corpus)
+    assert len(list((tmp_path / "wav").glob("*.wav"))) == 4
+
+
+def test_analyze_writes_json_and_plot(tmp_path, capsys):
+    from bayeshead.demo import SHIPPED_CORPUS
+
+    js, png = tmp_path / "t.json", tmp_path / "t.png"
+    assert main(["analyze", str(SHIPPED_CORPUS), "--json", str(js), "--plot", str(png)]) == 0
+    assert "Table I" in capsys.readouterr().out
+    data = json.loads(js.read_text())
+    for e in ("neutral", "sadness", "happiness", "anger"):
+        row = data["emotions"][e]
+        assert {"n_sentences", "cca_mean", "cca_std", "motion_coefficient", "range", "velocity_mean",
+                "velocity_std", "lda_recognition"} <= set(row)
+        assert len(row["motion_coefficient"]) == 3 and len(row["range"]) == 3
+    assert {"lda_average", "lda_confusion", "anova"} <= set(data)
+    assert png.stat().st_size > 10_000
