@@ -303,3 +303,26 @@ def test_import_real_speech(tmp_path, shared_data):
     energy = {u.emotion: np.mean(u.prosody[:, 1]) for u in c}
     assert all(np.all(np.isfinite(u.prosody)) for u in c)
     assert f0["anger"] > f0["sadness"] and energy["anger"] > energy["sadness"]
+
+
+def test_import_head_pose_from_marker_files(tmp_path, rng):
+    """A manifest row with markers and no motion gets its pose by Kabsch (generator's face template)."""
+    from bayeshead.features.markers import write_marker_csv
+    from bayeshead.synthetic.markers import FACE_TEMPLATE, MARKER_NAMES, render_markers
+
+    d = tmp_path / "m"
+    d.mkdir()
+    t = np.arange(0, 1.0, 1 / 120)
+    truth = np.column_stack([5 * np.sin(3 * t), 2 * np.sin(5 * t), np.sin(7 * t)])
+    truth[0] = 0.0  # the reference frame is the first frame
+    mk = render_markers(truth, template=FACE_TEMPLATE, rng=1)
+    mk[10, 2:] = np.nan  # an occluded frame (fewer than 3 markers): interpolated
+    write_marker_csv(d / "u0.markers.csv", t, mk, MARKER_NAMES)
+    (d / "manifest.csv").write_text("utterance_id,emotion,audio,motion,markers\nu0,neutral,,,u0.markers.csv\n")
+    with pytest.warns(UserWarning, match="interpolated|fewer"):
+        c = import_corpus(d)
+    u = c["u0"]
+    assert u.markers is not None and u.markers.shape == mk.shape
+    err = np.abs(u.motion - truth)
+    err[10] = 0.0
+    assert err.max() < 1e-8

@@ -8,7 +8,13 @@ and optionally ``speaker,sentence`` (no others). One row per utterance:
   (neu/sad/hap/ang, happy, angry; any case);
 - ``audio``: a WAV file, or empty for none (then the utterance has no prosody);
 - ``motion``: a head-motion file: ``time,pitch,yaw,roll`` CSV, OpenFace 2 CSV
-  or BVH (see :mod:`bayeshead.data.motion_io`);
+  or BVH (see :mod:`bayeshead.data.motion_io`); may be empty when
+  ``markers`` is given;
+- ``markers`` (optional column): a 3-D facial-marker CSV
+  (:func:`bayeshead.features.markers.read_marker_csv`; first marker = nose
+  tip). The markers are stored with the utterance, and when ``motion`` is
+  empty the head pose is computed from them (Kabsch against the first frame,
+  paper Sec. III);
 - ``speaker`` (default ``"unknown"``) and ``sentence`` (default: the id).
 
 Paths are resolved relative to the folder of the manifest; absolute paths and
@@ -30,9 +36,10 @@ from bayeshead.data.corpus import MOTION_RATE, Corpus, Utterance
 from bayeshead.data.emotions import normalize_emotion
 from bayeshead.data.motion_io import _read_text, read_motion
 from bayeshead.data.resample import resample_rotations, warn_if_radians
+from bayeshead.features.markers import head_pose_from_markers, read_marker_csv
 
 REQUIRED_COLUMNS = ("utterance_id", "emotion", "audio", "motion")
-OPTIONAL_COLUMNS = ("speaker", "sentence")
+OPTIONAL_COLUMNS = ("speaker", "sentence", "markers")
 
 
 def read_manifest(path) -> list[dict]:
@@ -76,8 +83,8 @@ def read_manifest(path) -> list[dict]:
         if uid in seen:
             raise InputError(f"{path}: row {n}, column utterance_id: {uid!r} already used in row {seen[uid]}")
         seen[uid] = n
-        if not row["motion"]:
-            raise InputError(f"{path}: row {n}, column motion: empty; expected a motion file path")
+        if not row["motion"] and not row.get("markers"):
+            raise InputError(f"{path}: row {n}, column motion: empty; expected a motion file path (or a markers file)")
         out.append(row)
     if not out:
         raise InputError(f"{path}: manifest has a header but no rows")
@@ -134,11 +141,22 @@ def import_corpus(
     for row in it:
         where = f"{mpath} row {row['_row']}"
         emotion = normalize_emotion(row["emotion"], where=f"{where}, column emotion")
-        motion_path = _resolve(base, row["motion"])
-        if not motion_path.is_file():
-            raise InputError(f"{where}, column motion: no such file {motion_path}")
-        times, angles = read_motion(motion_path, bvh_joint=bvh_joint, bvh_reference=bvh_reference)
-        warn_if_radians(angles, where=str(motion_path))
+        markers = None
+        if row.get("markers"):
+            markers_path = _resolve(base, row["markers"])
+            if not markers_path.is_file():
+                raise InputError(f"{where}, column markers: no such file {markers_path}")
+            track = read_marker_csv(markers_path)
+            markers = track.markers
+        if row["motion"]:
+            motion_path = _resolve(base, row["motion"])
+            if not motion_path.is_file():
+                raise InputError(f"{where}, column motion: no such file {motion_path}")
+            times, angles = read_motion(motion_path, bvh_joint=bvh_joint, bvh_reference=bvh_reference)
+            warn_if_radians(angles, where=str(motion_path))
+        else:
+            motion_path = markers_path
+            times, angles = track.times, head_pose_from_markers(track.markers).angles
         motion = resample_rotations(times, angles, rate=MOTION_RATE, where=str(motion_path))
         audio = None
         feats = None
@@ -159,6 +177,7 @@ def import_corpus(
                     speaker=row.get("speaker") or "unknown",
                     sentence=row.get("sentence") or None,
                     audio=audio,
+                    markers=markers,
                 )
             )
         except InputError as exc:
