@@ -53,6 +53,10 @@ def run_demo(output, *, corpus_path=None, seed: int = 0, force: bool = False) ->
     with atomic_dir(output, force=True) as tmp:
         (tmp / "corpus_summary.json").write_text(json.dumps(corpus.summary(), indent=2) + "\n")
         sections.append(_analysis_stage(corpus, tmp))
+        model, text = _fit_stage(corpus, tmp, seed)
+        sections.append(text)
+        sections.append(_evaluate_stage(model, corpus, tmp, seed))
+        sections.append(_synth_stage(model, corpus, tmp, seed))
         elapsed = time.perf_counter() - t0
         sections.append(f"\nTotal wall time: {elapsed:.1f} s\n")
         (tmp / "report.md").write_text("\n".join(s for s in sections if s))
@@ -71,3 +75,53 @@ def _analysis_stage(corpus, folder: Path) -> str:
     (folder / "table1.json").write_text(json.dumps(table.to_json_dict(), indent=2, allow_nan=False) + "\n")
     plot_table_one(table, folder / "table1.png")
     return f"## Corpus statistics (paper Table I)\n\n```\n{text}\n```\n\n![Table I](table1.png)\n\nJSON: `table1.json`\n"
+
+
+def _fit_stage(corpus, folder: Path, seed: int):
+    from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer, model_summary
+
+    train, test = corpus.split(test_fraction=0.25, rng=seed)
+    _say(f"[demo] fit on {len(train)} utterances ({len(test)} held out, split by sentence, seed {seed})")
+    t0 = time.perf_counter()
+    model = HeadMotionSynthesizer(rng=seed).fit(train, progress=lambda m: _say(f"[demo]   {m}"))
+    seconds = time.perf_counter() - t0
+    model.save(folder / "model", force=True)
+    summary = model_summary(model)
+    print(summary)
+    return model, (
+        f"## Model\n\nFitted in {seconds:.1f} s on {len(train)} utterances; saved in `model/`.\n\n"
+        f"```\n{summary}\n```\n"
+    )
+
+
+def _evaluate_stage(model, corpus, folder: Path, seed: int) -> str:
+    from bayeshead.evaluation.evaluate import evaluate
+    from bayeshead.evaluation.plots import plot_evaluation
+
+    _say("[demo] evaluate on the held-out sentences")
+    ev = evaluate(model, corpus, rng=seed)
+    text = ev.format()
+    print(text)
+    (folder / "evaluation.json").write_text(json.dumps(ev.to_json_dict(), indent=2, allow_nan=False) + "\n")
+    u = corpus[ev.held_out[0]]
+    syn = model.synthesize(u.prosody, u.emotion, speaker=u.speaker, n_frames=u.motion.shape[0], rng=seed)
+    plot_evaluation(ev, folder / "evaluation.png", synthesis=syn, original=u.motion)
+    return f"## Evaluation (held-out sentences)\n\n```\n{text}\n```\n\n![evaluation](evaluation.png)\n\nJSON: `evaluation.json`\n"
+
+
+def _synth_stage(model, corpus, folder: Path, seed: int) -> str:
+    from bayeshead.evaluation.plots import plot_synthesis
+    from bayeshead.synthesis.export import write_takes
+
+    held = [u for u in corpus if u.utterance_id not in set(model.train_ids_)]
+    lines = ["## Synthesized takes", "", "| utterance | emotion | seconds | files |", "|---|---|---|---|"]
+    for e in model.emotions_:
+        for u in [v for v in held if v.emotion == e][:1]:
+            syn = model.synthesize(u.prosody, e, speaker=u.speaker, n_frames=u.motion.shape[0], rng=seed)
+            out = folder / "takes" / u.utterance_id
+            write_takes(out, syn.angles[None])
+            plot_synthesis(syn, out / "synthesis.png", original=u.motion)
+            rel = out.relative_to(folder).as_posix()
+            lines.append(f"| {u.utterance_id} | {e} | {syn.duration:.2f} | `{rel}/take_0.csv`, `.bvh`, `synthesis.png` |")
+    _say(f"[demo] synthesized one held-out sentence per emotion into takes/")
+    return "\n".join(lines) + "\n"

@@ -121,6 +121,106 @@ def cmd_analyze(args) -> int:
 
 
 # ----------------------------------------------------------------------------
+# models
+# ----------------------------------------------------------------------------
+def cmd_fit(args) -> int:
+    import time
+
+    from bayeshead.data.corpus import load_corpus
+    from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer, model_summary
+
+    from bayeshead._errors import InputError
+
+    if args.output.exists() and not args.force and (not args.output.is_dir() or any(args.output.iterdir())):
+        raise InputError(f"{args.output}: output exists; use --force to overwrite")
+    corpus = load_corpus(args.corpus)
+    if args.test_fraction > 0:
+        train, test = corpus.split(test_fraction=args.test_fraction, rng=args.seed)
+        _say(f"split by sentence (seed {args.seed}): {len(train)} training, {len(test)} held-out utterances")
+    else:
+        train = corpus
+    t0 = time.perf_counter()
+    model = HeadMotionSynthesizer(
+        args.clusters,
+        n_states=args.states,
+        n_mixtures=args.mixtures,
+        covariance_type=args.covariance,
+        alpha=args.alpha,
+        rng=args.seed,
+    ).fit(train, progress=lambda m: _say(f"[fit] {m}"))
+    model.save(args.output, force=args.force)
+    _say(f"[fit] done in {time.perf_counter() - t0:.1f} s; wrote {args.output}/")
+    print(model_summary(model))
+    return 0
+
+
+def _load_model(path):
+    from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
+
+    return HeadMotionSynthesizer.load(path)
+
+
+def cmd_synth(args) -> int:
+    from bayeshead._errors import InputError
+    from bayeshead._io import atomic_dir
+    from bayeshead.synthesis.export import write_takes
+
+    model = _load_model(args.model)
+    original = None
+    if args.wav is not None:
+        if args.emotion is None:
+            raise InputError("--emotion is required with --wav")
+        syn = model.synthesize_wav(args.wav, args.emotion, alpha=args.alpha, rng=args.seed)
+        source = str(args.wav)
+    else:
+        from bayeshead.data.corpus import load_corpus
+
+        corpus = load_corpus(args.corpus)
+        if args.utterance not in corpus:
+            raise InputError(f"--utterance: no utterance {args.utterance!r} in {args.corpus}")
+        u = corpus[args.utterance]
+        if not u.has_prosody:
+            raise InputError(f"{args.corpus}: utterance {u.utterance_id} has no prosody")
+        syn = model.synthesize(
+            u.prosody, args.emotion or u.emotion, speaker=u.speaker, alpha=args.alpha,
+            n_frames=u.motion.shape[0], rng=args.seed,
+        )
+        original, source = u.motion, f"{args.corpus}:{u.utterance_id}"
+    with atomic_dir(args.output, force=args.force) as tmp:
+        write_takes(tmp, syn.angles[None])
+        if not args.no_plot:
+            from bayeshead.evaluation.plots import plot_synthesis
+
+            plot_synthesis(syn, tmp / "synthesis.png", original=original)
+    _say(f"synthesized {syn.duration:.2f} s of {syn.emotion} head motion from {source} (alpha {syn.alpha:g}, seed {args.seed})")
+    _say(f"wrote {args.output}/take_0.csv, take_0.bvh" + ("" if args.no_plot else ", synthesis.png"))
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    from bayeshead.data.corpus import load_corpus
+    from bayeshead.evaluation.evaluate import evaluate
+
+    _check_new(args.json, args.force)
+    _check_new(args.plot, args.force)
+    model = _load_model(args.model)
+    corpus = load_corpus(args.corpus)
+    ev = evaluate(model, corpus, alpha=args.alpha, rng=args.seed, held_out_only=not args.all)
+    print(ev.format())
+    if args.json:
+        _write_json(args.json, ev.to_json_dict(), force=args.force)
+        _say(f"wrote {args.json}")
+    if args.plot:
+        from bayeshead.evaluation.plots import plot_evaluation
+
+        u = corpus[ev.held_out[0]]
+        syn = model.synthesize(u.prosody, u.emotion, speaker=u.speaker, n_frames=u.motion.shape[0], rng=args.seed)
+        plot_evaluation(ev, args.plot, synthesis=syn, original=u.motion)
+        _say(f"wrote {args.plot}")
+    return 0
+
+
+# ----------------------------------------------------------------------------
 # demo
 # ----------------------------------------------------------------------------
 def cmd_demo(args) -> int:
@@ -178,6 +278,47 @@ def register(sub) -> None:
     p.add_argument("--plot", type=Path, default=None, metavar="OUT.png", help="write a figure of the statistics")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.set_defaults(func=cmd_analyze)
+
+    p = sub.add_parser("fit", help="fit the synthesizer (codebook, HMMs, bigram) on a corpus")
+    p.add_argument("corpus", type=Path)
+    p.add_argument("-o", "--output", required=True, type=Path, help="model folder to write")
+    p.add_argument("--clusters", type=T.bounded_int(1, 1024), default=16, metavar="K", help="codebook size (default 16)")
+    p.add_argument("--states", type=T.bounded_int(1, 16), default=2, metavar="S", help="HMM states per cluster (default 2)")
+    p.add_argument("--mixtures", type=T.bounded_int(1, 16), default=2, metavar="M", help="Gaussians per state (default 2)")
+    p.add_argument("--covariance", choices=("full", "diag"), default="full", help="emission covariance (default full)")
+    p.add_argument("--alpha", type=T.nonneg_float, default=0.5, help="default noise attenuation (default 0.5)")
+    p.add_argument(
+        "--test-fraction", type=T.unit_interval_open_right, default=0.25, metavar="F",
+        help="fraction of sentences held out for evaluate (default 0.25; 0 trains on everything)",
+    )
+    p.add_argument("--seed", type=T.seed, default=0, help="seed of the train/test split (default 0)")
+    p.add_argument("--force", action="store_true", help="replace an existing model folder")
+    p.set_defaults(func=cmd_fit)
+
+    p = sub.add_parser("synth", help="synthesize head motion for a WAV or a corpus utterance")
+    p.add_argument("model", type=Path, help="model folder from 'bayeshead fit'")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--wav", type=Path, help="speech WAV file")
+    src.add_argument("--corpus", type=Path, help="corpus file (with --utterance)")
+    p.add_argument("--utterance", help="utterance id in --corpus")
+    p.add_argument("--emotion", help="emotion of the head motion (default with --corpus: the utterance's)")
+    p.add_argument("--alpha", type=T.nonneg_float, default=None, help="noise attenuation (default: the model's)")
+    p.add_argument("--seed", type=T.seed, default=0, help="random seed of the noise (default 0)")
+    p.add_argument("-o", "--output", required=True, type=Path, help="output folder (take_0.csv, take_0.bvh, synthesis.png)")
+    p.add_argument("--no-plot", action="store_true", help="do not write synthesis.png")
+    p.add_argument("--force", action="store_true", help="replace an existing output folder")
+    p.set_defaults(func=cmd_synth)
+
+    p = sub.add_parser("evaluate", help="held-out evaluation: CCA vs baselines, KLDR between emotion HMMs")
+    p.add_argument("model", type=Path)
+    p.add_argument("corpus", type=Path)
+    p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the results as JSON")
+    p.add_argument("--plot", type=Path, default=None, metavar="OUT.png", help="write a figure (Table II, Fig. 4, Fig. 3)")
+    p.add_argument("--alpha", type=T.nonneg_float, default=None, help="noise attenuation (default: the model's)")
+    p.add_argument("--all", action="store_true", help="evaluate every utterance, not only those held out in fit")
+    p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
+    p.add_argument("--force", action="store_true", help="overwrite existing outputs")
+    p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("demo", help="run the main job on the shipped synthetic corpus")
     p.add_argument("-o", "--output", type=Path, default=Path("demo_output"), help="output folder (default demo_output)")

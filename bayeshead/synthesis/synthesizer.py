@@ -1,0 +1,439 @@
+"""The paper's head-motion synthesizer (Sec. V), end to end.
+
+:class:`HeadMotionSynthesizer` is an estimator: ``fit(corpus)`` learns
+
+1. an LBG codebook of head poses over all frames (shared by the emotions),
+2. per-speaker z-normalisation statistics of the prosody,
+3. per-emotion, per-cluster left-to-right GMM-HMMs on the prosody segments
+   that the codebook labels cut out (pomegranate, see
+   :mod:`bayeshead.models.cluster_hmm`),
+4. per-emotion bigram transitions between clusters and initial clusters,
+
+and :meth:`~HeadMotionSynthesizer.synthesize` turns prosody (or a WAV) plus
+an emotion into head motion: MAP cluster path on the composite HMM (Viterbi),
+cluster means at 120 Hz, colored noise (eq. 6) with attenuation ``alpha``,
+key-points at 6 Hz and quaternion SQUAD, then Euler angles.
+
+Default ``alpha``: the paper attenuates the noise (``alpha < 1``) but its
+value was lost in the text we have; bayeshead uses :data:`DEFAULT_ALPHA` =
+0.5 and estimates ``alpha`` per emotion by calibration (``bayeshead
+calibrate``).
+"""
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from bayeshead._errors import BayesheadError, FileFormatError, InputError
+from bayeshead._random import as_generator
+from bayeshead.data.corpus import MOTION_RATE, PROSODY_FEATURES, PROSODY_RATE, Corpus
+from bayeshead.data.emotions import EMOTIONS, normalize_emotion
+from bayeshead.features.normalize import ProsodyStats, normalize, prosody_stats
+from bayeshead.models.bigram import BigramModel
+from bayeshead.models.cluster_hmm import ClusterHMMSet
+from bayeshead.models.composite import CompositeHMM, upsample_path
+from bayeshead.models.segments import group_label_sequences, group_segments, labels_to_prosody_rate, segment_labels
+from bayeshead.models.vq import LBGQuantizer
+from bayeshead.synthesis.trajectory import Trajectory, synthesize_trajectory
+
+DEFAULT_ALPHA = 0.5
+"""Default noise attenuation of eq. 6 (see the module docstring)."""
+KEY_STEP = 20
+"""Key-point spacing in 120 Hz frames: 6 key-points per second."""
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Synthesis:
+    """One synthesized take.
+
+    Attributes
+    ----------
+    angles : ndarray (T, 3)
+        Head motion (pitch, yaw, roll) in degrees at 120 Hz.
+    clusters : ndarray (T,)
+        Cluster of every 120 Hz frame (the decoded path, upsampled).
+    clusters_60 : ndarray (T',)
+        The decoded cluster path at the prosody rate.
+    trajectory : Trajectory
+        Intermediate signals: mean path Y, noisy Z, key frames.
+    emotion : str
+    alpha : float
+    log_prob : float
+        log score of the decoded path.
+    """
+
+    angles: np.ndarray
+    clusters: np.ndarray
+    clusters_60: np.ndarray
+    trajectory: Trajectory
+    emotion: str
+    alpha: float
+    log_prob: float
+
+    @property
+    def duration(self) -> float:
+        return self.angles.shape[0] / MOTION_RATE
+
+
+def _check_alpha(alpha) -> float:
+    a = float(alpha)
+    if not np.isfinite(a) or a < 0:
+        raise InputError(f"alpha: expected a finite number >= 0, got {alpha!r}")
+    return a
+
+
+class HeadMotionSynthesizer:
+    """Speech-driven, emotion-dependent head motion (paper Sec. V).
+
+    Parameters
+    ----------
+    n_clusters : int
+        Codebook size K (paper: 16).
+    n_states, n_mixtures : int
+        States and Gaussian components per state of each cluster HMM (paper: 2, 2).
+    covariance_type : {"full", "diag"}
+        Covariance of the emission components.
+    alpha : float
+        Default noise attenuation (eq. 6); 0 disables the noise.
+    grammar_scale : float
+        Weight of the bigram in decoding (1: the plain posterior).
+    pseudo_count : float
+        Dirichlet pseudo-count of the bigram estimates.
+    max_iter, tol : int, float
+        Baum-Welch stopping rule.
+    min_segments : int
+        Fewer usable segments for an (emotion, cluster) -> pooled model.
+    rng : Generator, int or None
+        Seed of anything random in fitting (the current pipeline draws nothing
+        in ``fit``; kept for a uniform interface).
+
+    Attributes
+    ----------
+    means_, covariances_ : ndarray (K, 3), (K, 3, 3)
+        Head-pose codebook (degrees).
+    hmms_ : ClusterHMMSet
+    bigram_ : BigramModel
+    speaker_stats_ : dict[str, ProsodyStats]
+    emotions_ : tuple of str
+    train_ids_ : tuple of str
+        Utterances the model was fitted on (evaluation uses the others).
+    """
+
+    def __init__(
+        self,
+        n_clusters: int = 16,
+        *,
+        n_states: int = 2,
+        n_mixtures: int = 2,
+        covariance_type: str = "full",
+        alpha: float = DEFAULT_ALPHA,
+        grammar_scale: float = 1.0,
+        pseudo_count: float = 0.5,
+        max_iter: int = 100,
+        tol: float = 1e-4,
+        min_segments: int = 5,
+        rng=None,
+    ):
+        self.n_clusters = n_clusters
+        self.n_states = n_states
+        self.n_mixtures = n_mixtures
+        self.covariance_type = covariance_type
+        self.alpha = alpha
+        self.grammar_scale = grammar_scale
+        self.pseudo_count = pseudo_count
+        self.max_iter = max_iter
+        self.tol = tol
+        self.min_segments = min_segments
+        self.rng = rng
+
+    # ------------------------------------------------------------------ fit
+    def fit(self, corpus: Corpus, *, progress=None) -> "HeadMotionSynthesizer":
+        """Learn codebook, HMMs and bigram from ``corpus`` (every utterance needs prosody).
+
+        Parameters
+        ----------
+        corpus : Corpus
+        progress : callable(str) or None
+            Called with a short message at each stage (the CLI prints them).
+        """
+        say = progress or (lambda msg: None)
+        _check_alpha(self.alpha)
+        if len(corpus) == 0:
+            raise InputError("corpus: no utterances to fit on")
+        missing = [u.utterance_id for u in corpus if not u.has_prosody]
+        if missing:
+            raise InputError(
+                f"corpus: {len(missing)} utterance(s) have no prosody (first: {missing[0]}); "
+                "import them with audio so prosody is extracted"
+            )
+        say(f"codebook: LBG with K={self.n_clusters} on {sum(u.motion.shape[0] for u in corpus)} frames")
+        frames = np.concatenate([u.motion for u in corpus])
+        vq = LBGQuantizer(self.n_clusters, rng=self.rng).fit(frames)
+        self.means_ = vq.means_.copy()
+        self.covariances_ = vq.covariances_.copy()
+        self.speaker_stats_ = {
+            spk: prosody_stats([u.prosody for u in corpus if u.speaker == spk]) for spk in corpus.speakers
+        }
+        prosody, segs, emos = [], [], []
+        for u in corpus:
+            labels60 = labels_to_prosody_rate(vq.predict(u.motion))
+            n = min(labels60.shape[0], u.prosody.shape[0])
+            if abs(labels60.shape[0] - u.prosody.shape[0]) > 1:
+                raise InputError(
+                    f"utterance {u.utterance_id}: {u.prosody.shape[0]} prosody frames for "
+                    f"{u.motion.shape[0]} motion frames; expected ceil(T/2) = {labels60.shape[0]}"
+                )
+            prosody.append(normalize(u.prosody[:n], self.speaker_stats_[u.speaker]))
+            segs.append(segment_labels(labels60[:n]))
+            emos.append(u.emotion)
+        groups = group_segments(prosody, segs, emos)
+        n_seg = sum(len(s) for s in segs)
+        say(f"HMMs: {len(corpus.emotions)} emotions x {self.n_clusters} clusters on {n_seg} segments (Baum-Welch)")
+        self.hmms_ = ClusterHMMSet(
+            self.n_states,
+            self.n_mixtures,
+            self.covariance_type,
+            max_iter=self.max_iter,
+            tol=self.tol,
+            min_segments=self.min_segments,
+            rng=self.rng,
+        ).fit(groups, n_clusters=self.n_clusters)
+        say("bigram: cluster transitions per emotion")
+        self.bigram_ = BigramModel(self.pseudo_count).fit(group_label_sequences(segs, emos), n_clusters=self.n_clusters)
+        self.emotions_ = tuple(e for e in EMOTIONS if e in self.hmms_.emotions_)
+        self.train_ids_ = tuple(corpus.ids)
+        self._composites = {}
+        return self
+
+    # ------------------------------------------------------------- helpers
+    def _check_fitted(self):
+        if not hasattr(self, "hmms_"):
+            raise BayesheadError("HeadMotionSynthesizer: not fitted yet; call fit(corpus) or load(path)")
+
+    def _emotion(self, emotion) -> str:
+        self._check_fitted()
+        name = normalize_emotion(emotion, where="emotion")
+        if name not in self.emotions_:
+            raise InputError(f"emotion: the model has no {name!r} models; it was fitted on {', '.join(self.emotions_)}")
+        return name
+
+    def composite(self, emotion) -> CompositeHMM:
+        """The composite HMM of one emotion (DESIGN.md §5.5), in float64."""
+        e = self._emotion(emotion)
+        if e not in self._composites:
+            i = self.hmms_.emotion_index(e)
+            trans = np.asarray(self.hmms_.log_transmat_[i], dtype=np.float64)
+            exit_ = np.asarray(self.hmms_.log_exit_[i], dtype=np.float64)
+            # renormalise each state's outgoing mass (transitions + exit) exactly in float64
+            total = np.logaddexp(np.logaddexp.reduce(trans, axis=-1), exit_)
+            log_initial, log_bigram = self._restricted_grammar(e)
+            self._composites[e] = CompositeHMM(
+                log_initial=log_initial,
+                log_start=np.asarray(self.hmms_.log_start_[i], dtype=np.float64),
+                log_transmat=trans - total[..., None],
+                log_exit=exit_ - total,
+                log_bigram=log_bigram,
+                grammar_scale=float(self.grammar_scale),
+            )
+        return self._composites[e]
+
+    def support(self, emotion) -> np.ndarray:
+        """Clusters the emotion visited in training, a boolean mask (K,).
+
+        The paper builds an HMM only where an emotion has data; bayeshead keeps
+        a (pooled) model for every cluster, but decoding for an emotion is
+        restricted to the head poses that emotion was seen in, so the
+        Dirichlet pseudo-counts of the bigram do not send, say, neutral speech
+        to poses only anger used.
+        """
+        e = self._emotion(emotion)
+        i = self.bigram_.emotions_.index(e)
+        counts = self.bigram_.counts_[i]
+        return (counts.sum(axis=0) + counts.sum(axis=1) + self.bigram_.initial_counts_[i]) > 0
+
+    def _restricted_grammar(self, e: str) -> tuple[np.ndarray, np.ndarray]:
+        """Initial and bigram log probabilities renormalised on the emotion's support."""
+        keep = self.support(e)
+        init = np.where(keep, np.exp(self.bigram_.log_initial(e)), 0.0)
+        big = np.exp(self.bigram_.log_transmat(e)) * keep[None, :]
+        with np.errstate(divide="ignore"):
+            log_init = np.log(init / init.sum())
+            rows = big.sum(axis=1, keepdims=True)
+            log_big = np.log(np.divide(big, rows, out=np.zeros_like(big), where=rows > 0))
+        # a row with no allowed successor (a support of one cluster) can only stay in its model
+        np.fill_diagonal(log_big, -np.inf)
+        return log_init, log_big
+
+    def normalize_prosody(self, prosody, *, speaker: str | None = None) -> np.ndarray:
+        """z-normalise prosody with the speaker's training statistics, or its own if unknown."""
+        p = np.asarray(prosody, dtype=np.float64)
+        if p.ndim != 2 or p.shape[1] != len(PROSODY_FEATURES) or p.shape[0] == 0:
+            raise InputError(f"prosody: expected shape (T, {len(PROSODY_FEATURES)}) with T >= 1, got {p.shape}")
+        if not np.all(np.isfinite(p)):
+            raise InputError("prosody: contains NaN or inf values")
+        self._check_fitted()
+        stats = self.speaker_stats_.get(speaker) if speaker is not None else None
+        if stats is None:
+            stats = prosody_stats([p])
+        return normalize(p, stats)
+
+    def emission_log_likelihood(self, prosody, emotion, *, speaker=None) -> np.ndarray:
+        """(T', K, S) emission log densities of the normalised prosody."""
+        e = self._emotion(emotion)
+        return self.hmms_.emission_log_likelihood(self.normalize_prosody(prosody, speaker=speaker), e)
+
+    # ----------------------------------------------------------- synthesis
+    def decode(self, prosody, emotion, *, speaker=None):
+        """MAP cluster path (Viterbi on the composite HMM) at 60 Hz; a DecodeResult."""
+        e = self._emotion(emotion)
+        return self.composite(e).viterbi(self.emission_log_likelihood(prosody, e, speaker=speaker))
+
+    def synthesize(self, prosody, emotion, *, speaker=None, alpha=None, n_frames=None, rng=None) -> Synthesis:
+        """Head motion for one utterance: the paper's deterministic path plus colored noise.
+
+        Parameters
+        ----------
+        prosody : array_like (T', 6)
+            Prosody at 60 Hz in the units of :data:`PROSODY_FEATURES` (not normalised).
+        emotion : str
+        speaker : str, optional
+            A training speaker (its normalisation statistics are used), else the
+            utterance is normalised with its own statistics.
+        alpha : float, optional
+            Noise attenuation; default the model's ``alpha``.
+        n_frames : int, optional
+            Output length at 120 Hz (default ``2 T'``).
+        rng : Generator, int or None
+            Seed of the colored noise (irrelevant when alpha = 0).
+        """
+        e = self._emotion(emotion)
+        a = _check_alpha(self.alpha if alpha is None else alpha)
+        dec = self.decode(prosody, e, speaker=speaker)
+        t60 = dec.clusters.shape[0]
+        n = 2 * t60 if n_frames is None else int(n_frames)
+        if n < 1 or abs(n - 2 * t60) > 2:
+            raise InputError(f"n_frames: {n} does not match {t60} prosody frames (expected about {2 * t60})")
+        path = upsample_path(dec.clusters, n)
+        traj = synthesize_trajectory(
+            path, self.means_, self.covariances_, alpha=a, step=KEY_STEP, rng=as_generator(rng), return_intermediate=True
+        )
+        return Synthesis(traj.angles, path, dec.clusters, traj, e, a, float(dec.log_prob))
+
+    def synthesize_wav(self, wav, emotion, **kwargs) -> Synthesis:
+        """Head motion for a WAV file: Praat prosody, then :meth:`synthesize`.
+
+        The output lasts as long as the audio (``round(duration * 120)`` frames).
+        """
+        from bayeshead.features.audio import load_audio
+        from bayeshead.features.derivatives import n_prosody_frames
+        from bayeshead.features.prosody import extract_prosody
+
+        audio = load_audio(wav)
+        n = max(int(round(audio.duration * MOTION_RATE)), 1)
+        pro = extract_prosody(audio, n_frames=n_prosody_frames(n))
+        return self.synthesize(pro.features, emotion, n_frames=n, **kwargs)
+
+    # ------------------------------------------------------------- storage
+    def _settings(self) -> dict:
+        return {
+            "n_clusters": int(self.n_clusters),
+            "n_states": int(self.n_states),
+            "n_mixtures": int(self.n_mixtures),
+            "covariance_type": str(self.covariance_type),
+            "alpha": float(self.alpha),
+            "grammar_scale": float(self.grammar_scale),
+            "pseudo_count": float(self.pseudo_count),
+            "max_iter": int(self.max_iter),
+            "tol": float(self.tol),
+            "min_segments": int(self.min_segments),
+        }
+
+    def to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
+        """(JSON-ready metadata, plain arrays) describing the fitted model."""
+        self._check_fitted()
+        speakers = sorted(self.speaker_stats_)
+        arrays = {"codebook_means": self.means_, "codebook_covariances": self.covariances_}
+        arrays.update({f"hmm_{k}": v for k, v in self.hmms_.to_arrays().items()})
+        arrays.update({f"bigram_{k}": v for k, v in self.bigram_.to_arrays().items()})
+        arrays["speaker_mean"] = np.stack([self.speaker_stats_[s].mean for s in speakers])
+        arrays["speaker_std"] = np.stack([self.speaker_stats_[s].std for s in speakers])
+        arrays["speaker_n_frames"] = np.array([self.speaker_stats_[s].n_frames for s in speakers], dtype=np.int64)
+        meta = {
+            "model": "HeadMotionSynthesizer",
+            "settings": self._settings(),
+            "emotions": list(self.emotions_),
+            "speakers": speakers,
+            "train_ids": list(self.train_ids_),
+            "prosody_features": list(PROSODY_FEATURES),
+            "rates_hz": {"motion": MOTION_RATE, "prosody": PROSODY_RATE},
+        }
+        return meta, arrays
+
+    @classmethod
+    def from_arrays(cls, meta: dict, arrays: dict) -> "HeadMotionSynthesizer":
+        """Rebuild a fitted synthesizer from :meth:`to_arrays` output."""
+        if meta.get("model") != "HeadMotionSynthesizer":
+            raise FileFormatError(f"model.json: not a HeadMotionSynthesizer (model={meta.get('model')!r})")
+        try:
+            self = cls(**meta["settings"])
+            self.means_ = np.asarray(arrays["codebook_means"], dtype=np.float64)
+            self.covariances_ = np.asarray(arrays["codebook_covariances"], dtype=np.float64)
+            self.hmms_ = ClusterHMMSet.from_arrays({k[4:]: v for k, v in arrays.items() if k.startswith("hmm_")})
+            self.bigram_ = BigramModel.from_arrays({k[7:]: v for k, v in arrays.items() if k.startswith("bigram_")})
+            speakers = list(meta["speakers"])
+            self.speaker_stats_ = {
+                s: ProsodyStats(arrays["speaker_mean"][i], arrays["speaker_std"][i], int(arrays["speaker_n_frames"][i]))
+                for i, s in enumerate(speakers)
+            }
+            self.emotions_ = tuple(normalize_emotion(e) for e in meta["emotions"])
+            self.train_ids_ = tuple(str(x) for x in meta["train_ids"])
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise FileFormatError(f"model: incomplete or inconsistent parameters ({type(exc).__name__}: {exc})") from None
+        k = self.means_.shape[0] if self.means_.ndim == 2 else -1
+        if self.means_.shape != (k, 3) or self.covariances_.shape != (k, 3, 3) or k != self.n_clusters:
+            raise FileFormatError(f"model: codebook shapes {self.means_.shape}, {self.covariances_.shape} do not match K={self.n_clusters}")
+        self._composites = {}
+        return self
+
+    def save(self, path, *, force: bool = False) -> Path:
+        """Write the model folder (``model.json`` + ``arrays.npz``) atomically."""
+        from bayeshead._io import atomic_dir
+        from bayeshead.models.store import write_model_dir
+
+        meta, arrays = self.to_arrays()
+        path = Path(path)
+        with atomic_dir(path, force=force) as tmp:
+            self.model_id_ = write_model_dir(tmp, meta, arrays)
+        return path
+
+    @classmethod
+    def load(cls, path) -> "HeadMotionSynthesizer":
+        """Read a model folder written by :meth:`save` (data only; versions checked)."""
+        from bayeshead.models.store import read_model_dir
+
+        meta, arrays = read_model_dir(path)
+        self = cls.from_arrays(meta, arrays)
+        self.model_id_ = meta["model_id"]
+        return self
+
+    def __repr__(self) -> str:
+        fitted = f", fitted on {len(self.train_ids_)} utterances" if hasattr(self, "train_ids_") else ""
+        return f"HeadMotionSynthesizer(n_clusters={self.n_clusters}, alpha={self.alpha}{fitted})"
+
+
+def model_summary(model: HeadMotionSynthesizer) -> str:
+    """A few lines describing a fitted model (fallbacks, segments, iterations)."""
+    h = model.hmms_
+    lines = [repr(model)]
+    from bayeshead.models.cluster_hmm import FALLBACK_KINDS
+
+    for i, e in enumerate(h.emotions_):
+        fb = np.bincount(h.fallback_[i].astype(int), minlength=len(FALLBACK_KINDS))
+        lines.append(
+            f"  {e:<10} segments {int(h.n_segments_[i].sum()):>5}  own/pooled/broad models "
+            f"{fb[0]}/{fb[1]}/{fb[2]}  EM iterations <= {int(h.n_iter_[i].max())}"
+        )
+    return "\n".join(lines)
+
