@@ -166,34 +166,51 @@ def cmd_synth(args) -> int:
     from bayeshead.synthesis.export import write_takes
 
     model = _load_model(args.model)
-    original = None
+    original, speaker = None, None
     if args.wav is not None:
         if args.emotion is None:
             raise InputError("--emotion is required with --wav")
-        syn = model.synthesize_wav(args.wav, args.emotion, alpha=args.alpha, rng=args.seed)
-        source = str(args.wav)
+        from bayeshead.features.audio import load_audio
+        from bayeshead.features.derivatives import n_prosody_frames
+        from bayeshead.features.prosody import extract_prosody
+
+        audio = load_audio(args.wav)
+        n_frames = max(int(round(audio.duration * 120)), 1)
+        prosody = extract_prosody(audio, n_frames=n_prosody_frames(n_frames)).features
+        emotion, source = args.emotion, str(args.wav)
     else:
         from bayeshead.data.corpus import load_corpus
 
+        if args.utterance is None:
+            raise InputError("--utterance is required with --corpus")
         corpus = load_corpus(args.corpus)
         if args.utterance not in corpus:
             raise InputError(f"--utterance: no utterance {args.utterance!r} in {args.corpus}")
         u = corpus[args.utterance]
         if not u.has_prosody:
             raise InputError(f"{args.corpus}: utterance {u.utterance_id} has no prosody")
-        syn = model.synthesize(
-            u.prosody, args.emotion or u.emotion, speaker=u.speaker, alpha=args.alpha,
-            n_frames=u.motion.shape[0], rng=args.seed,
-        )
-        original, source = u.motion, f"{args.corpus}:{u.utterance_id}"
+        prosody, n_frames, speaker = u.prosody, u.motion.shape[0], u.speaker
+        emotion, original, source = args.emotion or u.emotion, u.motion, f"{args.corpus}:{u.utterance_id}"
+    mode = args.mode or ("map" if args.takes == 1 else "posterior")
+    takes = model.sample(
+        prosody, emotion, args.takes, rng=args.seed, mode=mode, speaker=speaker, n_frames=n_frames,
+        temperature=args.temperature, alpha=args.alpha,
+    )
     with atomic_dir(args.output, force=args.force) as tmp:
-        write_takes(tmp, syn.angles[None])
+        write_takes(tmp, takes.angles)
         if not args.no_plot:
-            from bayeshead.evaluation.plots import plot_synthesis
+            from bayeshead.evaluation.plots import plot_synthesis, plot_takes
 
-            plot_synthesis(syn, tmp / "synthesis.png", original=original)
-    _say(f"synthesized {syn.duration:.2f} s of {syn.emotion} head motion from {source} (alpha {syn.alpha:g}, seed {args.seed})")
-    _say(f"wrote {args.output}/take_0.csv, take_0.bvh" + ("" if args.no_plot else ", synthesis.png"))
+            plot_takes(takes, tmp / "takes.png", original=original)
+            if takes.n_takes == 1 and mode == "map":
+                syn = model.synthesize(prosody, emotion, speaker=speaker, alpha=args.alpha, n_frames=n_frames, rng=args.seed)
+                plot_synthesis(syn, tmp / "synthesis.png", original=original)
+    seconds = takes.angles.shape[1] / 120
+    _say(
+        f"synthesized {takes.n_takes} take(s) of {seconds:.2f} s of {takes.emotion} head motion from {source} "
+        f"(mode {mode}, seed {args.seed})"
+    )
+    _say(f"wrote {args.output}/take_0..{takes.n_takes - 1} (.csv, .bvh)" + ("" if args.no_plot else ", takes.png"))
     return 0
 
 
@@ -303,8 +320,14 @@ def register(sub) -> None:
     p.add_argument("--utterance", help="utterance id in --corpus")
     p.add_argument("--emotion", help="emotion of the head motion (default with --corpus: the utterance's)")
     p.add_argument("--alpha", type=T.nonneg_float, default=None, help="noise attenuation (default: the model's)")
-    p.add_argument("--seed", type=T.seed, default=0, help="random seed of the noise (default 0)")
-    p.add_argument("-o", "--output", required=True, type=Path, help="output folder (take_0.csv, take_0.bvh, synthesis.png)")
+    p.add_argument("--takes", type=T.bounded_int(1, 100000), default=1, metavar="N", help="number of takes (default 1)")
+    p.add_argument(
+        "--mode", choices=("map", "posterior"), default=None,
+        help="map: the paper's Viterbi path; posterior: sampled cluster paths (default: map for 1 take, else posterior)",
+    )
+    p.add_argument("--temperature", type=T.positive_float, default=1.0, help="emission tempering of sampled paths (default 1)")
+    p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
+    p.add_argument("-o", "--output", required=True, type=Path, help="output folder (take_<i>.csv/.bvh, takes.png)")
     p.add_argument("--no-plot", action="store_true", help="do not write synthesis.png")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.set_defaults(func=cmd_synth)

@@ -112,3 +112,26 @@ def plot_evaluation(evaluation, path=None, *, synthesis=None, original=None, n_c
         draw_synthesis(axes, synthesis, original=original, title=f"One held-out sentence ({synthesis.emotion}): paper Fig. 3")
     _save(fig, path, dpi)
     return fig
+
+
+def plot_takes(takes, path=None, *, original=None, level: float = 0.9, title=None, dpi: int = 130):
+    """All takes of one sentence with their pointwise credible band, one panel per angle."""
+    fig = _figure((8.5, 6.0))
+    axes = fig.subplots(3, 1, sharex=True)
+    t = np.arange(takes.angles.shape[1]) / MOTION_RATE
+    lo, hi = takes.band(level) if takes.n_takes > 1 else (takes.angles[0], takes.angles[0])
+    for d, ax in enumerate(axes):
+        name = ANGLE_NAMES[d]
+        c = _COLORS[name]
+        ax.fill_between(t, lo[:, d], hi[:, d], color=c, alpha=0.18, lw=0, label=f"{int(level * 100)} % pointwise band")
+        for j in range(takes.n_takes):
+            ax.plot(t, takes.angles[j, :, d], color=c, lw=0.7, alpha=0.6, label="takes" if j == 0 else None)
+        if original is not None:
+            ax.plot(t[: original.shape[0]], original[: t.size, d], color="k", lw=1.2, ls="--", label="original")
+        ax.set_ylabel(f"{name} (deg)")
+        ax.grid(alpha=0.25)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].legend(loc="upper right", fontsize=7, ncol=3, frameon=False)
+    axes[0].set_title(title or f"{takes.n_takes} takes, {takes.emotion}, mode={takes.mode}")
+    _save(fig, path, dpi)
+    return fig

@@ -321,6 +321,12 @@ class HeadMotionSynthesizer:
         )
         return Synthesis(traj.angles, path, dec.clusters, traj, e, a, float(dec.log_prob))
 
+    def sample(self, prosody, emotion, n_takes: int = 1, rng=None, **kwargs):
+        """Several takes for one utterance (see :func:`bayeshead.bayes.sampler.sample_takes`)."""
+        from bayeshead.bayes.sampler import sample_takes
+
+        return sample_takes(self, prosody, emotion, n_takes, rng=rng, **kwargs)
+
     def synthesize_wav(self, wav, emotion, **kwargs) -> Synthesis:
         """Head motion for a WAV file: Praat prosody, then :meth:`synthesize`.
 

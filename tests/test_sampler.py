@@ -1,0 +1,91 @@
+"""Sampling several takes per sentence."""
+import numpy as np
+import pytest
+
+from bayeshead import InputError
+from bayeshead.bayes.sampler import sample_takes
+from bayeshead.demo import load_demo_corpus
+from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
+
+
+@pytest.fixture(scope="module")
+def setup():
+    corpus = load_demo_corpus()[0]
+    train, test = corpus.split(test_fraction=0.25, rng=0)
+    return HeadMotionSynthesizer(rng=0).fit(train), train, test
+
+
+def test_map_single_take_reproduces_synthesize(setup):
+    model, _, test = setup
+    u = test[0]
+    syn = model.synthesize(u.prosody, u.emotion, n_frames=u.motion.shape[0], rng=11)
+    takes = sample_takes(model, u.prosody, u.emotion, 1, rng=11, mode="map", n_frames=u.motion.shape[0])
+    assert takes.angles.shape == (1,) + u.motion.shape
+    assert takes.angles[0].tobytes() == syn.angles.tobytes()
+
+
+def test_same_seed_same_takes_different_seed_differs(setup):
+    model, _, test = setup
+    u = test[1]
+    a = model.sample(u.prosody, u.emotion, 5, rng=3)
+    b = model.sample(u.prosody, u.emotion, 5, rng=3)
+    c = model.sample(u.prosody, u.emotion, 5, rng=4)
+    assert a.angles.tobytes() == b.angles.tobytes()
+    assert np.array_equal(a.clusters_60, b.clusters_60)
+    assert not np.array_equal(a.angles, c.angles)
+
+
+def test_diversity_positive_and_grows_with_temperature(setup):
+    """Paired over held-out sentences; the mean difference must exceed 3 standard errors."""
+    model, _, test = setup
+    diffs, divs = [], []
+    for j, u in enumerate(test[:24]):
+        d1 = model.sample(u.prosody, u.emotion, 12, rng=j).diversity()
+        d3 = model.sample(u.prosody, u.emotion, 12, rng=j, temperature=4.0).diversity()
+        divs.append(d1)
+        diffs.append(d3 - d1)
+    diffs = np.array(diffs)
+    assert min(divs) > 0
+    assert diffs.mean() > 3 * diffs.std(ddof=1) / np.sqrt(diffs.size)
+
+
+def test_each_take_stays_within_the_corpus_spread(setup):
+    """Per-take std per angle inside the range of the emotion's per-sentence stds in the corpus."""
+    model, train, test = setup
+    inside = []
+    for e in model.emotions_:
+        stds = np.array([u.motion.std(axis=0) for u in train.select(emotion=e)])
+        lo, hi = stds.min(axis=0), stds.max(axis=0)
+        for j, u in enumerate(test.select(emotion=e)[:5]):
+            t = model.sample(u.prosody, e, 8, rng=j)
+            s = t.angles.std(axis=1)
+            inside.append(np.all((s >= 0.5 * lo) & (s <= 1.5 * hi), axis=1))
+    inside = np.concatenate(inside)
+    # most takes look like the emotion's corpus (the model is not calibrated here)
+    assert inside.mean() > 0.8, inside.mean()
+
+
+def test_band_and_xarray(setup):
+    model, _, test = setup
+    u = test[2]
+    t = model.sample(u.prosody, u.emotion, 20, rng=0)
+    lo, hi = t.band(0.9)
+    assert lo.shape == hi.shape == t.angles.shape[1:] and np.all(lo <= hi)
+    ds = t.to_xarray()
+    assert ds["angles"].dims == ("take", "frame", "angle")
+    assert ds.sizes["take"] == 20
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [(dict(n_takes=0), "n_takes"), (dict(mode="best"), "mode"), (dict(temperature=0.0), "temperature"),
+     (dict(alpha=-0.1), "alpha")],
+)
+def test_bad_arguments(setup, kwargs, match):
+    model, _, test = setup
+    u = test[0]
+    args = dict(n_takes=2)
+    args.update(kwargs)
+    n = args.pop("n_takes")
+    with pytest.raises(InputError, match=match):
+        sample_takes(model, u.prosody, u.emotion, n, rng=0, **args)
