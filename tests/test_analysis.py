@@ -469,23 +469,36 @@ def test_shipped_synthetic_corpus_reproduces_ground_truth_trends():
     binomial for the LDA rate), so they scale with the corpus size.
     """
     from bayeshead.demo import load_demo_corpus
+    from bayeshead.synthetic.parameters import GENERATOR_TARGETS
 
     corpus, _ = load_demo_corpus()
     table = table_one(corpus)
     neu = table["neutral"]
 
-    def z(a, b, angle):
-        diff = a.motion_coefficient[angle] - b.motion_coefficient[angle]
-        return diff / np.hypot(a.motion_coefficient_se[angle], b.motion_coefficient_se[angle])
+    def se(a, b, angle):
+        return np.hypot(a.motion_coefficient_se[angle], b.motion_coefficient_se[angle])
 
-    for e in ("happiness", "anger"):
-        for angle in range(3):  # large gaps in the generator: every angle
-            assert z(table[e], neu, angle) > 2.33, (e, angle)
-        assert z(table[e], table["sadness"], 0) > 2.33, e  # sadness below happy/angry (pitch)
-    assert z(table["sadness"], neu, 0) > 2.33  # sadness above neutral (pitch, the large axis)
+    # Every measured gap agrees with the generator's long-run gap within 4 SE, and the
+    # ordering is asserted (one-sided z > 2.33) wherever the true gap is at least 4 SE,
+    # i.e. where a 40-sentence corpus has >95 % power to show it.
+    pairs = [(e, "neutral") for e in ("sadness", "happiness", "anger")]
+    pairs += [("happiness", "sadness"), ("anger", "sadness")]
+    checked = 0
+    for hi, lo in pairs:
+        for angle in range(3):
+            s_err = se(table[hi], table[lo], angle)
+            measured = table[hi].motion_coefficient[angle] - table[lo].motion_coefficient[angle]
+            truth = GENERATOR_TARGETS[hi].motion_coefficient[angle] - GENERATOR_TARGETS[lo].motion_coefficient[angle]
+            assert abs(measured - truth) < 4 * s_err, (hi, lo, angle, measured, truth)
+            if truth > 4 * s_err:
+                assert measured / s_err > 2.33, (hi, lo, angle)
+                checked += 1
+    assert checked >= 3  # the test keeps its teeth: the large (pitch) gaps are always powered
     for e in corpus.emotions:
         row = table[e]
-        assert abs(row.cca_mean - 0.7) < 4 * row.cca_std / np.sqrt(row.n_sentences), e
+        # the generator's CCA takes every second frame, the analysis the mean of pairs (~0.02 higher)
+        target = GENERATOR_TARGETS[e].cca_mean
+        assert abs(row.cca_mean - target) < 4 * row.cca_std / np.sqrt(row.n_sentences) + 0.02, e
         assert row.velocity_mean > neu.velocity_mean or e == "neutral"
     n = len(corpus)
     assert table.discriminant.average > 0.25 + 4 * np.sqrt(0.25 * 0.75 / n)

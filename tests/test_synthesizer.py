@@ -157,3 +157,15 @@ def test_evaluate_reports_every_emotion(fitted, corpus):
     assert set(ev.held_out).isdisjoint(fitted.train_ids_)
     with pytest.raises(InputError, match="no held-out"):
         evaluate(fitted, corpus.select(ids=list(fitted.train_ids_)), rng=0)
+
+
+def test_held_out_synthesis_follows_the_sentences_prosody(fitted, corpus):
+    """Model CCA (original vs synthesized) beats the same model driven by another sentence's prosody.
+
+    Paired over all held-out sentences: the mean paired difference must exceed
+    3 standard errors of the paired differences (one-sided, ~0.1 % false alarm).
+    The bigram random walk is reported beside it in the closing note.
+    """
+    ev = evaluate(fitted, corpus, rng=0)
+    diffs = np.concatenate([r.cca_synth - r.cca_baseline for r in ev.emotions.values()])
+    assert diffs.mean() > 3 * diffs.std(ddof=1) / np.sqrt(diffs.size), (diffs.mean(), diffs.std(ddof=1))

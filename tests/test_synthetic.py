@@ -72,6 +72,7 @@ def sentence_table(corpus: Corpus, emotion: str) -> dict:
     return {
         "sentence": [u.sentence for u in utts],
         "cca": np.array([first_canonical_correlation(u.motion[::2], u.prosody) for u in utts]),
+        "cca_mismatched": mismatched_cca([u.motion for u in utts], [u.prosody for u in utts]),
         "ss": np.array([((u.motion - u.motion.mean(axis=0)) ** 2).sum(axis=0) for u in utts]),
         "T": np.array([u.motion.shape[0] for u in utts], dtype=float),
         "range": np.array([np.ptp(u.motion, axis=0) for u in utts]),
@@ -80,6 +81,16 @@ def sentence_table(corpus: Corpus, emotion: str) -> dict:
         "V": np.array([v.size for v in vel], dtype=float),
         "duration": np.array([u.duration for u in utts]),
     }
+
+
+def mismatched_cca(motions, prosodies) -> np.ndarray:
+    """CCA of each sentence's head motion with the NEXT sentence's prosody (cyclic), cut to the shorter."""
+    out = []
+    for j, m in enumerate(motions):
+        x, y = m[::2], prosodies[(j + 1) % len(prosodies)]
+        k = min(len(x), len(y))
+        out.append(first_canonical_correlation(x[:k], y[:k]))
+    return np.array(out)
 
 
 def ratio(a: np.ndarray, b: np.ndarray):
@@ -99,6 +110,7 @@ def statistics(tab: dict) -> dict:
     vsd = np.sqrt(m2 - m1**2)
     return {
         "cca_mean": (tab["cca"].mean(), tab["cca"] - tab["cca"].mean()),
+        "cca_mismatched_mean": (tab["cca_mismatched"].mean(), tab["cca_mismatched"] - tab["cca_mismatched"].mean()),
         "variance": (var, psi_var),
         "motion_coefficient": (mc, psi_var / (2.0 * mc)),
         "range": (tab["range"].mean(axis=0), tab["range"] - tab["range"].mean(axis=0)),
@@ -131,7 +143,8 @@ def stats(stat_corpus):
 # ----------------------------------------------------------------------------
 @pytest.mark.parametrize("emotion", EMOTIONS)
 @pytest.mark.parametrize(
-    "name", ["cca_mean", "motion_coefficient", "range", "velocity_mean", "velocity_sd", "duration_mean"]
+    "name",
+    ["cca_mean", "cca_mismatched_mean", "motion_coefficient", "range", "velocity_mean", "velocity_sd", "duration_mean"],
 )
 def test_statistics_match_generator_targets(stats, emotion, name):
     st_, _ = stats
@@ -183,15 +196,67 @@ def test_sadness_below_happiness_and_anger(stats, other, name):
 
 def test_generator_targets_close_to_the_design():
     # The calibration is part of the generator: its long-run values must stay
-    # near what it was calibrated to (mc within 3 %, CCA within 0.03, velocity
-    # ratio within 5 %, the published neutral ranges within 8 %).
+    # near what it was calibrated to (mc within 3 %, CCA within 0.03 and its
+    # matched - mismatched gap at least the design's, velocity ratio within
+    # 5 %, the published neutral ranges within 8 %).
     vel0 = GENERATOR_TARGETS["neutral"].velocity_mean
     for e in EMOTIONS:
         got, want = GENERATOR_TARGETS[e], DESIGN_TARGETS[e]
         assert abs(got.cca_mean - want.cca_mean) < 0.03, e
+        assert got.cca_mean - got.cca_mismatched_mean >= want.cca_gap, e
         np.testing.assert_allclose(got.motion_coefficient, want.motion_coefficient, rtol=0.03, err_msg=e)
         assert got.velocity_mean / vel0 == pytest.approx(want.velocity_ratio, rel=0.05), e
     np.testing.assert_allclose(GENERATOR_TARGETS["neutral"].range, PAPER_NEUTRAL.range, rtol=0.08)
+
+
+# ----------------------------------------------------------------------------
+# The head-prosody coupling is real, not small-sample CCA bias
+# ----------------------------------------------------------------------------
+GAP_FLOOR = 0.10  # a real coupling: the true gaps are 0.17-0.20 (GENERATOR_TARGETS)
+
+
+def paired_gap(tab: dict) -> tuple[float, float]:
+    """Mean over sentences of matched - mismatched CCA and its SE (paired by sentence)."""
+    d = tab["cca"] - tab["cca_mismatched"]
+    return float(d.mean()), float(d.std(ddof=1) / np.sqrt(d.size))
+
+
+@pytest.mark.parametrize("emotion", EMOTIONS)
+def test_head_motion_follows_its_own_prosody(stats, emotion):
+    # Matched CCA (own prosody) against mismatched (the next sentence's
+    # prosody, same emotion, same length): the chance level of a 3 x 6 CCA on
+    # ~180 smooth frames is high, so only the difference shows the coupling.
+    # d_u = matched_u - mismatched_u is paired by sentence; neighbouring d_u
+    # share one sentence's prosody, a weak dependence the Z_TARGET = 4 margin
+    # absorbs. The lower 4-SE bound must clear GAP_FLOOR (SE ~0.006 at n = 500,
+    # so a true gap of 0.17 passes with certainty and one below 0.10 fails).
+    _, tables = stats
+    gap, s = paired_gap(tables[emotion])
+    assert gap - Z_TARGET * s > GAP_FLOOR, f"{emotion}: gap {gap:.3f} +- {s:.3f}"
+
+
+def test_coupling_check_fails_without_coupling():
+    # The same statistic on head motion that ignores the prosody (only
+    # gestures and drift drive it): the gap must be indistinguishable from 0,
+    # so the check above can fail. 150 sentences: |z| < 4 fails with p < 1e-4.
+    import dataclasses
+
+    from bayeshead.synthetic import EMOTION_PARAMETERS, draw_skeleton, render
+
+    z3 = (0.0, 0.0, 0.0)
+    deaf = dataclasses.replace(EMOTION_PARAMETERS["neutral"], accent_gain=z3, energy_gain=z3, phrase_gain=z3, gesture_rate_hz=1.5)
+    root = np.random.default_rng(31)
+    rs = []
+    for i, child in enumerate(root.spawn(150)):
+        a, b = child.spawn(2)
+        rs.append(render(draw_skeleton(f"s{i:03d}", rng=a), "neutral", parameters=deaf, rng=b))
+    tab = {
+        "cca": np.array([first_canonical_correlation(r.motion[::2], r.prosody) for r in rs]),
+        "cca_mismatched": mismatched_cca([r.motion for r in rs], [r.prosody for r in rs]),
+    }
+    gap, s = paired_gap(tab)
+    assert abs(gap) < Z_TARGET * s, f"gap {gap:.3f} +- {s:.3f}"
+    assert gap - Z_TARGET * s < GAP_FLOOR
 
 
 def test_head_motion_discriminates_emotions(stat_corpus):
@@ -451,6 +516,11 @@ def test_custom_parameters_are_validated_and_usable():
     for bad in ({"tempo": 0.0}, {"natural_hz": (1.0, -1.0, 1.0)}, {"gesture_rate_hz": -1.0}, {"drift_sd": (1.0, 1.0)}):
         with pytest.raises(InputError):
             dataclasses.replace(base, **bad)
-    still = dataclasses.replace(base, gesture_rate_hz=0.0, activity_sd=0.0, drift_sd=(0.0, 0.0, 0.0), posture_sd=(0.0, 0.0, 0.0))
+    for bad in ({"nod_limit": -0.1}, {"return_time_s": 0.0}, {"nod_jitter": float("nan")}, {"activity_sd": 0.3}):
+        with pytest.raises(InputError):
+            dataclasses.replace(base, **bad)
+    still = dataclasses.replace(
+        base, gesture_rate_hz=0.0, activity_sd=(0.0, 0.0, 0.0), drift_sd=(0.0, 0.0, 0.0), posture_sd=(0.0, 0.0, 0.0), nod_limit=0.0
+    )
     r = render(draw_skeleton("s000", rng=1), "neutral", parameters=still, rng=2)
     assert np.all(np.isfinite(r.motion)) and r.motion.std(axis=0).min() > 0  # prosody still drives the head

@@ -15,13 +15,19 @@ The process (documented in full in ``data_synthetic/README.md``):
    energy in dB at syllable rate with accent emphasis, declination and
    silences; small band-limited F0 jitter and loudness shimmer are added
    (micro-prosody the head does not follow).
-3. Head rotation per angle is a damped second-order system driven by the
-   accent commands (nods; yaw and roll take a side per accent), by the
-   loudness and by phrase-level targets that alternate sides, plus
-   prosody-independent gestures (a gamma renewal process of Hann pulses), a
-   smooth drift (an Ornstein-Uhlenbeck process driven by another), a
-   per-rendition activity factor, the emotion's posture and a small white
-   measurement noise.
+3. Head rotation per angle is a damped second-order system (about 2 Hz)
+   driven mainly by the accent commands (nods with a consistent direction
+   and lag; yaw and roll lean to one side per sentence at every accent; a
+   per-nod size factor) and by the loudness, both as excursions that return
+   to the posture; the response is soft-limited (strong accents reach about
+   the same nod pose). Smaller phrase-level targets that alternate sides,
+   rare prosody-independent gestures (a gamma renewal process of Hann
+   pulses) and a small smooth drift are added, then per-angle activity
+   factors per rendition, the emotion's posture and a small white
+   measurement noise. Most of the head movement is a deterministic
+   function of the prosodic events, so the per-sentence CCA with the
+   sentence's own prosody is clearly above the CCA with another sentence's
+   prosody (the chance level of a 3 x 6 CCA on ~180 frames, ~0.6).
 
 Head motion is produced at 120 Hz with ``T`` frames; prosody at 60 Hz with
 ``ceil(T / 2)`` frames, frame ``j`` at time ``j / 60`` s (the 120 Hz frame
@@ -64,6 +70,7 @@ _ACCENT_BETA = 20.0  # 1/s, accent control
 _ACCENT_CEILING = 0.9
 _ACCENT_LN = 0.4  # ln F0 per unit accent strength at f0_accent_scale 1
 _STRESS_ONLY_ACCENT = 0.15  # accent strength of a stressed syllable without pitch accent
+_ACCENT_PROBABILITY = 0.7  # share of words carrying a pitch accent
 _PHRASE_LEAD_S = 0.25  # phrase command before the phrase's first syllable
 _LEAD_SILENCE_S = 0.12
 _TRAIL_SILENCE_S = 0.15
@@ -78,6 +85,8 @@ _DT = 1.0 / MOTION_RATE
 _JITTER_LN = 0.015  # sd of the F0 micro-variation (ln units)
 _SHIMMER_DB = 1.0  # sd of the loudness micro-variation during speech (dB)
 _MICRO_HZ = 8.0  # bandwidth of both micro-variations
+_ACTIVITY_RHO = 0.7  # correlation of the per-angle activity factors (log scale)
+_SIDE_JITTER = 0.05  # relative spread of the yaw/roll size of an accent's movement
 
 
 # ----------------------------------------------------------------------------
@@ -101,7 +110,7 @@ class SentenceSkeleton:
         Pitch-accent strength in [0.4, 1] on accented syllables, 0 elsewhere.
     accent_direction : ndarray, shape (n, 3)
         Head drive direction of each syllable's accent (pitch component 1,
-        a nod; yaw and roll a random side with magnitude in [0.5, 1.5]).
+        a nod; yaw and roll one side per sentence, magnitude in [0.95, 1.05]).
     phrase_start : ndarray of bool, shape (n,)
         True at the first syllable of each phrase (always at syllable 0).
     phrase_amplitude : ndarray, shape (n_phrases,)
@@ -155,7 +164,7 @@ def draw_skeleton(sentence: str, *, rng=None) -> SentenceSkeleton:
     accent = np.zeros(n)
     stress_index = word_start + np.array([rng.integers(0, s) for s in sizes])
     stressed[stress_index] = True
-    accented = rng.random(n_words) < 0.55
+    accented = rng.random(n_words) < _ACCENT_PROBABILITY
     strength = rng.uniform(0.4, 1.0, n_words)
 
     n_phrases = 1 if n_words < 4 else (2 if n_words < 8 else int(rng.integers(2, 4)))
@@ -180,8 +189,11 @@ def draw_skeleton(sentence: str, *, rng=None) -> SentenceSkeleton:
 
     amplitude = rng.uniform(0.1, 0.2, n_phrases)
     amplitude[0] = rng.uniform(0.17, 0.28)
-    # Nods go one way (pitch 1); yaw and roll take random sides with bounded size.
-    direction = rng.choice([-1.0, 1.0], size=(n, 3)) * rng.uniform(0.5, 1.5, (n, 3))
+    # Nods go one way (pitch 1); yaw and roll lean to one side per sentence
+    # (the same side at every accent), with bounded per-accent sizes, so the
+    # whole head movement stays a consistent function of the accents.
+    side = rng.choice([-1.0, 1.0], size=3)
+    direction = side * rng.uniform(1.0 - _SIDE_JITTER, 1.0 + _SIDE_JITTER, (n, 3))
     direction[:, 0] = 1.0
     return SentenceSkeleton(
         sentence=str(sentence),
@@ -464,7 +476,10 @@ def _head_motion(t, skeleton, par, speaker, accent, accent_dir, t1, t2, phrase_t
     # head behind the voice.
     natural = 2.0 * np.pi * np.asarray(par.natural_hz)
     lead = 2.0 * np.asarray(par.damping) / natural - par.accent_lag_s
-    acc = np.column_stack([_accent_shapes(t + lead[d], t1, t2) @ (accent * accent_dir[:, d]) for d in range(3)])
+    # Each nod's size follows the accent as spoken, up to a per-nod factor: the
+    # same accent is not always marked by the same head movement.
+    nod = accent * np.exp(par.nod_jitter * rng.standard_normal(accent.size))
+    acc = np.column_stack([_accent_shapes(t + lead[d], t1, t2) @ (nod * accent_dir[:, d]) for d in range(3)])
     # Phrase targets: held from shortly before each phrase until the next.
     which = np.clip(np.searchsorted(phrase_t - 0.1, t, side="right") - 1, 0, phrase_t.size - 1)
     phrase = skeleton.phrase_direction[which]
@@ -482,6 +497,12 @@ def _head_motion(t, skeleton, par, speaker, accent, accent_dir, t1, t2, phrase_t
         np.add.at(gest, idx[keep], amp[keep])
         gest = _shape(gest, _GESTURE_WIDTH_S)
 
+    # Nods and emphasis are excursions from the current posture: the head
+    # returns (first-order, return_time_s) however long the speech stays
+    # accented or loud, so speech-level offsets (a whole loud phrase) do not
+    # become slow head drift.
+    acc = _return_to_posture(acc, par.return_time_s)
+    loudness = _return_to_posture(loudness[:, None], par.return_time_s)[:, 0]
     drive = (
         np.asarray(par.accent_gain) * acc
         + np.asarray(par.energy_gain) * loudness[:, None]
@@ -494,10 +515,25 @@ def _head_motion(t, skeleton, par, speaker, accent, accent_dir, t1, t2, phrase_t
         # Start at rest on the initial drive, so sentences do not open with a transient.
         zi = signal.lfilter_zi(b, a) * drive[0, d]
         motion[:, d] = signal.lfilter(b, a, drive[:, d], zi=zi)[0]
+        # Soft limit of the excursion: strong accents drive the head to about
+        # the same nod pose rather than ever further (recurrent poses).
+        limit = par.nod_limit * abs(par.accent_gain[d])
+        if limit > 0:
+            motion[:, d] = limit * np.tanh(motion[:, d] / limit)
         motion[:, d] += _smooth_drift(n, par.drift_sd[d], par.drift_time_s[d], rng)
-    motion *= speaker.motion_gain * np.exp(par.activity_sd * rng.standard_normal())
+    # Animation of the rendition: a factor per angle, correlated across angles
+    # (_ACTIVITY_RHO) so animated sentences move the whole head more.
+    z = _ACTIVITY_RHO * rng.standard_normal() + np.sqrt(1.0 - _ACTIVITY_RHO**2) * rng.standard_normal(3)
+    motion *= speaker.motion_gain * np.exp(np.asarray(par.activity_sd) * z)
     posture = np.asarray(par.posture_deg) + speaker.posture_offset + np.asarray(par.posture_sd) * rng.standard_normal(3)
     return motion + posture + NOISE_SD_DEG * rng.standard_normal((n, 3))
+
+
+def _return_to_posture(x: np.ndarray, time_s: float) -> np.ndarray:
+    """``x`` (n, k) minus its first-order (exponential, ``time_s``) running mean, started at ``x[0]``."""
+    phi = np.exp(-_DT / time_s)
+    low = signal.lfilter([1.0 - phi], [1.0, -phi], x, axis=0, zi=phi * x[:1])[0]
+    return x - low
 
 
 def _band_noise(n: int, rng) -> np.ndarray:

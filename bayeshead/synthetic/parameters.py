@@ -5,7 +5,7 @@ different process from the model bayeshead fits (VQ clusters, per-cluster
 HMMs on prosody, bigram, colored noise, SQUAD): prosody comes from a
 Fujisaki-style command model and head rotation from damped second-order
 systems driven by the pitch accents, the loudness and the phrase structure,
-plus prosody-independent gestures and a smooth random drift. Nothing here
+plus smaller prosody-independent gestures and a smooth random drift. Nothing here
 is estimated from data; it is the truth the analysis and the models are
 checked against.
 
@@ -70,6 +70,19 @@ class EmotionParameters:
         Lag of the nods behind the accent commands (s), after compensating
         the head system's low-frequency group delay ``2 z / w``; negative
         values mean the head leads the voice.
+    return_time_s : float
+        Time constant (s) with which the head returns to its posture under a
+        sustained accent or loudness drive: nods and emphasis are excursions
+        (the drives are high-passed by ``1 - first-order low-pass``).
+    nod_limit : float
+        Soft limit of the head's excursion, in units of accent strength: the
+        response of angle d passes through ``L tanh(x / L)`` with ``L =
+        nod_limit * accent_gain[d]``, so strong accents take the head to
+        about the same nod pose (0 disables the limit).
+    nod_jitter : float
+        Log-standard deviation of a per-accent factor on the nod size (the
+        same accent is not always marked by the same movement); it sets how
+        far below 1 the true coupling is.
     accent_gain, energy_gain, phrase_gain, gesture_gain : triple
         Gains of the drives (degrees of static response per unit drive):
         accent commands (per unit accent strength), loudness (per 10 dB
@@ -84,9 +97,11 @@ class EmotionParameters:
         two AR(1) stages (s) of the smooth drift per angle.
     posture_deg, posture_sd : triple
         Mean head pose of the emotion and its spread between renditions (deg).
-    activity_sd : float
-        Log-standard deviation of a per-rendition factor multiplying all head
-        drives and the drift (some sentences are more animated than others).
+    activity_sd : triple
+        Log-standard deviations of per-rendition factors (one per angle,
+        correlated 0.7 across angles on the log scale) multiplying all head
+        drives and the drift: some sentences are more animated than others.
+        CCA is blind to it; it sets the range / motion-coefficient ratio.
     """
 
     tempo: float
@@ -99,6 +114,9 @@ class EmotionParameters:
     natural_hz: Triple
     damping: Triple
     accent_lag_s: float
+    return_time_s: float
+    nod_limit: float
+    nod_jitter: float
     accent_gain: Triple
     energy_gain: Triple
     phrase_gain: Triple
@@ -108,7 +126,7 @@ class EmotionParameters:
     drift_time_s: Triple
     posture_deg: Triple
     posture_sd: Triple
-    activity_sd: float
+    activity_sd: Triple
 
     def __post_init__(self):
         positive = {
@@ -117,6 +135,7 @@ class EmotionParameters:
             "natural_hz": self.natural_hz,
             "damping": self.damping,
             "drift_time_s": self.drift_time_s,
+            "return_time_s": (self.return_time_s,),
         }
         nonnegative = {
             "f0_phrase_scale": (self.f0_phrase_scale,),
@@ -125,12 +144,14 @@ class EmotionParameters:
             "gesture_rate_hz": (self.gesture_rate_hz,),
             "drift_sd": self.drift_sd,
             "posture_sd": self.posture_sd,
-            "activity_sd": (self.activity_sd,),
+            "activity_sd": self.activity_sd,
+            "nod_limit": (self.nod_limit,),
+            "nod_jitter": (self.nod_jitter,),
         }
         for name in ("natural_hz", "damping", "accent_gain", "energy_gain", "phrase_gain", "gesture_gain",
-                     "drift_sd", "drift_time_s", "posture_deg", "posture_sd"):
+                     "drift_sd", "drift_time_s", "posture_deg", "posture_sd", "activity_sd"):
             value = getattr(self, name)
-            if len(tuple(value)) != 3:
+            if np.shape(value) != (3,):
                 raise InputError(f"EmotionParameters.{name}: expected (pitch, yaw, roll), got {value!r}")
         for name, values in positive.items():
             if not all(np.isfinite(v) and v > 0 for v in values):
@@ -156,12 +177,17 @@ class DesignTargets:
         only (the published value), otherwise whatever the process gives.
     velocity_ratio : float
         Mean velocity magnitude relative to neutral.
+    cca_gap : float
+        Least mean gap between the matched CCA and the mismatched one
+        (another sentence's prosody): the part of ``cca_mean`` the coupling
+        must explain (0 for the published values, which do not report it).
     """
 
     cca_mean: float
     motion_coefficient: Triple
     range: Triple | None
     velocity_ratio: float
+    cca_gap: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -169,7 +195,7 @@ class EmotionTargets:
     """Long-run corpus statistics of one emotion: the ground truth of the generator.
 
     Expectations of the process with the reference speaker, measured once on
-    :data:`TARGET_SENTENCES` sentences (three corpora of 2500 sentences,
+    :data:`TARGET_SENTENCES` sentences (three corpora of 1000 sentences,
     seeds 424242, 7 and 8); their standard errors are about
     ``sqrt(n / TARGET_SENTENCES)`` times those of an ``n``-sentence corpus.
 
@@ -180,6 +206,11 @@ class EmotionTargets:
         correlation between head motion (3-D, every second 120 Hz frame) and
         prosody (6-D, 60 Hz); a per-sentence sample CCA of about 180 frames,
         upward small-sample bias included.
+    cca_mismatched_mean : float
+        The same with the prosody of another sentence of the same emotion
+        (the next sentence id, both cut to the shorter length): the chance
+        level of the per-sentence CCA. ``cca_mean - cca_mismatched_mean`` is
+        the part of the correlation that the coupling explains.
     motion_coefficient : triple
         ``sqrt(sum_u sum_t (x_utd - mean_t x_utd)^2 / sum_u T_u)`` per angle (deg).
     range : triple
@@ -193,6 +224,7 @@ class EmotionTargets:
 
     cca_mean: float
     cca_sd: float
+    cca_mismatched_mean: float
     motion_coefficient: Triple
     range: Triple
     velocity_mean: float
@@ -212,41 +244,47 @@ EMOTION_PARAMETERS = MappingProxyType(
             energy_level_db=-30.0,
             energy_accent_db=4.0,
             energy_dip_db=12.0,
-            natural_hz=(0.6, 0.5, 0.5),
-            damping=(0.6, 0.7, 0.7),
+            natural_hz=(1.8, 1.45, 1.6),
+            damping=(0.7, 0.7, 0.7),
             accent_lag_s=0.05,
-            accent_gain=(10.144, 1.405, 2.467),
-            energy_gain=(2.955, 0.842, 0.752),
-            phrase_gain=(2.534, 0.873, 0.613),
-            gesture_gain=(4.872, 1.111, 1.734),
-            gesture_rate_hz=1.0,
-            drift_sd=(1.561, 0.456, 0.547),
+            return_time_s=0.6,
+            nod_limit=0.2,
+            nod_jitter=0.8,
+            accent_gain=(24.5, 5.633, 5.886),
+            energy_gain=(2.45, 1.207, 0.706),
+            phrase_gain=(0.735, 0.201, 0.118),
+            gesture_gain=(0.98, 0.322, 0.283),
+            gesture_rate_hz=0.3,
+            drift_sd=(0.294, 0.12, 0.071),
             drift_time_s=(1.5, 1.5, 1.5),
             posture_deg=(0.0, 0.0, 0.0),
             posture_sd=(1.5, 1.0, 1.0),
-            activity_sd=0.35,
+            activity_sd=(0.33, 0.55, 0.4),
         ),
         "sadness": EmotionParameters(
             tempo=1.15,
             f0_base_hz=155.0,
             f0_phrase_scale=0.65,
-            f0_accent_scale=0.55,
+            f0_accent_scale=0.85,
             energy_level_db=-34.0,
-            energy_accent_db=2.5,
+            energy_accent_db=3.5,
             energy_dip_db=9.0,
-            natural_hz=(0.72, 0.6, 0.6),
-            damping=(0.65, 0.75, 0.75),
-            accent_lag_s=0.12,
-            accent_gain=(11.819, 1.594, 2.728),
-            energy_gain=(4.894, 1.451, 1.279),
-            phrase_gain=(3.25, 1.075, 0.795),
-            gesture_gain=(6.695, 1.606, 1.993),
-            gesture_rate_hz=0.8,
-            drift_sd=(4.067, 1.144, 1.01),
+            natural_hz=(2.9, 2.3, 2.5),
+            damping=(0.7, 0.7, 0.7),
+            accent_lag_s=0.1,
+            return_time_s=0.8,
+            nod_limit=0.2,
+            nod_jitter=0.7,
+            accent_gain=(30.974, 7.363, 7.718),
+            energy_gain=(4.646, 2.103, 1.235),
+            phrase_gain=(1.549, 0.42, 0.247),
+            gesture_gain=(1.549, 0.526, 0.463),
+            gesture_rate_hz=0.3,
+            drift_sd=(0.774, 0.263, 0.155),
             drift_time_s=(2.0, 2.0, 2.0),
             posture_deg=(4.0, 0.0, 1.0),
             posture_sd=(1.5, 1.0, 1.0),
-            activity_sd=0.35,
+            activity_sd=(0.33, 0.55, 0.4),
         ),
         "happiness": EmotionParameters(
             tempo=0.95,
@@ -256,19 +294,22 @@ EMOTION_PARAMETERS = MappingProxyType(
             energy_level_db=-26.0,
             energy_accent_db=5.0,
             energy_dip_db=14.0,
-            natural_hz=(0.66, 0.52, 0.57),
-            damping=(0.55, 0.6, 0.6),
+            natural_hz=(2.1, 1.7, 1.9),
+            damping=(0.6, 0.65, 0.65),
             accent_lag_s=0.0,
-            accent_gain=(19.971, 2.39, 4.544),
-            energy_gain=(4.624, 1.323, 1.225),
-            phrase_gain=(4.158, 1.445, 0.999),
-            gesture_gain=(6.617, 2.188, 2.749),
-            gesture_rate_hz=1.4,
-            drift_sd=(2.6, 0.722, 0.654),
+            return_time_s=0.5,
+            nod_limit=0.2,
+            nod_jitter=1.2,
+            accent_gain=(40.027, 9.191, 9.689),
+            energy_gain=(4.003, 1.969, 1.163),
+            phrase_gain=(1.601, 0.394, 0.232),
+            gesture_gain=(2.001, 0.656, 0.581),
+            gesture_rate_hz=0.6,
+            drift_sd=(0.8, 0.263, 0.155),
             drift_time_s=(1.2, 1.2, 1.2),
             posture_deg=(-2.0, 0.0, -1.5),
             posture_sd=(1.5, 1.0, 1.0),
-            activity_sd=0.35,
+            activity_sd=(0.33, 0.55, 0.4),
         ),
         "anger": EmotionParameters(
             tempo=0.92,
@@ -278,19 +319,22 @@ EMOTION_PARAMETERS = MappingProxyType(
             energy_level_db=-24.0,
             energy_accent_db=6.0,
             energy_dip_db=15.0,
-            natural_hz=(0.62, 0.52, 0.48),
-            damping=(0.5, 0.55, 0.6),
-            accent_lag_s=-0.05,
-            accent_gain=(22.097, 4.397, 4.713),
-            energy_gain=(5.775, 1.34, 1.081),
-            phrase_gain=(3.584, 1.421, 1.067),
-            gesture_gain=(6.61, 2.439, 2.071),
-            gesture_rate_hz=1.2,
-            drift_sd=(2.483, 0.801, 0.88),
+            natural_hz=(2.5, 2.0, 2.0),
+            damping=(0.55, 0.6, 0.65),
+            accent_lag_s=-0.03,
+            return_time_s=0.5,
+            nod_limit=0.2,
+            nod_jitter=1.0,
+            accent_gain=(38.459, 10.193, 9.734),
+            energy_gain=(4.615, 1.529, 1.168),
+            phrase_gain=(1.538, 0.408, 0.234),
+            gesture_gain=(1.923, 0.51, 0.584),
+            gesture_rate_hz=0.5,
+            drift_sd=(0.769, 0.204, 0.156),
             drift_time_s=(1.2, 1.2, 1.2),
             posture_deg=(2.0, -1.0, 0.0),
             posture_sd=(1.5, 1.0, 1.0),
-            activity_sd=0.35,
+            activity_sd=(0.33, 0.55, 0.4),
         ),
     }
 )
@@ -301,23 +345,28 @@ PAPER_NEUTRAL = DesignTargets(0.7, (3.3, 0.9, 0.8), (9.5, 2.3, 2.3), 1.0)
 
 DESIGN_TARGETS = MappingProxyType(
     {
-        "neutral": PAPER_NEUTRAL,
-        "sadness": DesignTargets(0.7, (4.4, 1.25, 1.1), None, 1.4),
-        "happiness": DesignTargets(0.7, (6.0, 1.65, 1.5), None, 2.0),
-        "anger": DesignTargets(0.7, (5.8, 1.8, 1.45), None, 2.0),
+        "neutral": dataclasses.replace(PAPER_NEUTRAL, cca_mean=0.75, cca_gap=0.15),
+        "sadness": DesignTargets(0.75, (4.4, 1.25, 1.1), None, 1.5, 0.15),
+        "happiness": DesignTargets(0.75, (6.0, 1.65, 1.5), None, 2.0, 0.15),
+        "anger": DesignTargets(0.75, (5.8, 1.8, 1.45), None, 2.2, 0.15),
     }
 )
-"""What :data:`EMOTION_PARAMETERS` were calibrated to, per emotion."""
+"""What :data:`EMOTION_PARAMETERS` were calibrated to, per emotion.
 
-TARGET_SENTENCES = 7500
+The CCA aims a little above the published ~0.7 (0.65-0.8 accepted) so that
+at least 0.15 of it is real coupling above the chance level of a per-sentence
+3 x 6 CCA (about 0.57-0.61 here).
+"""
+
+TARGET_SENTENCES = 3000
 """Sentences per emotion behind :data:`GENERATOR_TARGETS`."""
 
 GENERATOR_TARGETS = MappingProxyType(
     {
-        "neutral": EmotionTargets(0.710, 0.137, (3.3, 0.9, 0.8), (9.534, 2.46, 2.241), 6.479, 5.127, (2.21, 2.99, 3.84)),
-        "sadness": EmotionTargets(0.716, 0.136, (4.4, 1.25, 1.101), (12.829, 3.411, 3.15), 8.934, 7.444, (2.5, 3.4, 4.38)),
-        "happiness": EmotionTargets(0.692, 0.135, (6.0, 1.65, 1.5), (17.523, 4.521, 4.304), 13.055, 10.584, (2.12, 2.86, 3.67)),
-        "anger": EmotionTargets(0.699, 0.130, (5.8, 1.8, 1.45), (17.076, 4.96, 3.943), 13.04, 10.363, (2.06, 2.77, 3.56)),
+        "neutral": EmotionTargets(0.769, 0.093, 0.611, (3.306, 0.9, 0.805), (9.611, 2.388, 2.293), 18.963, 25.953, (2.21, 2.98, 3.84)),
+        "sadness": EmotionTargets(0.752, 0.079, 0.571, (4.4, 1.25, 1.1), (12.628, 3.329, 3.135), 28.751, 40.844, (2.50, 3.39, 4.38)),
+        "happiness": EmotionTargets(0.735, 0.113, 0.585, (6.0, 1.65, 1.5), (16.651, 4.192, 4.055), 36.421, 68.109, (2.12, 2.85, 3.67)),
+        "anger": EmotionTargets(0.755, 0.097, 0.580, (5.8, 1.8, 1.45), (16.202, 4.615, 4.053), 42.203, 68.788, (2.06, 2.77, 3.55)),
     }
 )
 """Long-run statistics per emotion (see :class:`EmotionTargets`)."""
