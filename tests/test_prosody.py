@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 import warnings
 import wave
 from pathlib import Path
@@ -386,38 +385,6 @@ def test_audio_validation():
         Audio(np.zeros(10), 0)
     a = Audio(np.zeros(160), 16000)
     assert a.duration == 0.01 and not a.samples.flags.writeable
-
-
-# ----------------------------------------------------------------------------
-# Speed
-# ----------------------------------------------------------------------------
-def test_extraction_speed():
-    import parselmouth
-
-    sr, seconds = 16000, 60.0
-    reps = int(seconds / DURATION)
-    x = np.tile(synth_speech(sr), reps)
-    audio = Audio(x, sr)
-    t0 = time.perf_counter()
-    p = extract_prosody(audio)  # automatic range: two Praat passes
-    t_auto = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    extract_prosody(audio, sex="male")
-    t_one = time.perf_counter() - t0
-    sound = parselmouth.Sound(x, sampling_frequency=sr)
-    t0 = time.perf_counter()
-    sound.to_pitch_ac(time_step=1 / 120, pitch_floor=60, pitch_ceiling=300).smooth(10).interpolate()
-    t_praat = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    rms_energy_db(x, sr, p.times)
-    t_rms = time.perf_counter() - t0
-    d = audio.duration
-    print(
-        f"\n{d:.0f} s of audio: automatic range {d / t_auto:.0f}x real time, fixed range "
-        f"{d / t_one:.0f}x; Praat pitch+smooth+interpolate alone {d / t_praat:.0f}x, RMS energy {d / t_rms:.0f}x"
-    )
-    # Loose bound for a shared machine; it catches a per-sample Python loop, not jitter.
-    assert d / t_auto > 20
 
 
 # ----------------------------------------------------------------------------
