@@ -123,5 +123,5 @@ def _synth_stage(model, corpus, folder: Path, seed: int) -> str:
             plot_synthesis(syn, out / "synthesis.png", original=u.motion)
             rel = out.relative_to(folder).as_posix()
             lines.append(f"| {u.utterance_id} | {e} | {syn.duration:.2f} | `{rel}/take_0.csv`, `.bvh`, `synthesis.png` |")
-    _say(f"[demo] synthesized one held-out sentence per emotion into takes/")
+    _say("[demo] synthesized one held-out sentence per emotion into takes/")
     return "\n".join(lines) + "\n"

@@ -25,6 +25,7 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.distance import cdist
 
 from bayeshead._errors import BayesheadError, FileFormatError, InputError
 from bayeshead._random import as_generator
@@ -178,15 +179,9 @@ class HeadMotionSynthesizer:
         }
         prosody, segs, emos = [], [], []
         for u in corpus:
-            labels60 = labels_to_prosody_rate(vq.predict(u.motion))
-            n = min(labels60.shape[0], u.prosody.shape[0])
-            if abs(labels60.shape[0] - u.prosody.shape[0]) > 1:
-                raise InputError(
-                    f"utterance {u.utterance_id}: {u.prosody.shape[0]} prosody frames for "
-                    f"{u.motion.shape[0]} motion frames; expected ceil(T/2) = {labels60.shape[0]}"
-                )
-            prosody.append(normalize(u.prosody[:n], self.speaker_stats_[u.speaker]))
-            segs.append(segment_labels(labels60[:n]))
+            seg = self._segment(u)
+            prosody.append(normalize(u.prosody[: seg.n_frames], self.speaker_stats_[u.speaker]))
+            segs.append(seg)
             emos.append(u.emotion)
         groups = group_segments(prosody, segs, emos)
         n_seg = sum(len(s) for s in segs)
@@ -208,6 +203,31 @@ class HeadMotionSynthesizer:
         return self
 
     # ------------------------------------------------------------- helpers
+    def _segment(self, u):
+        """Codebook segmentation of an utterance's recorded motion at 60 Hz (trimmed to its prosody)."""
+        labels = np.argmin(cdist(u.motion, self.means_, "sqeuclidean"), axis=1)  # as LBGQuantizer.predict
+        labels60 = labels_to_prosody_rate(labels)
+        if u.has_prosody:
+            if abs(labels60.shape[0] - u.prosody.shape[0]) > 1:
+                raise InputError(
+                    f"utterance {u.utterance_id}: {u.prosody.shape[0]} prosody frames for "
+                    f"{u.motion.shape[0]} motion frames; expected ceil(T/2) = {labels60.shape[0]}"
+                )
+            labels60 = labels60[: u.prosody.shape[0]]
+        return segment_labels(labels60)
+
+    def label_sequences(self, utterances) -> dict[str, list[np.ndarray]]:
+        """Segment-label sequences of recorded motion under the codebook, by emotion.
+
+        On the training utterances these are exactly the sequences the bigram counted.
+        """
+        if not hasattr(self, "means_"):
+            raise BayesheadError("HeadMotionSynthesizer: not fitted yet; call fit(corpus) or load(path)")
+        out: dict[str, list[np.ndarray]] = {}
+        for u in utterances:
+            out.setdefault(u.emotion, []).append(self._segment(u).labels)
+        return {e: out[e] for e in EMOTIONS if e in out}
+
     def _check_fitted(self):
         if not hasattr(self, "hmms_"):
             raise BayesheadError("HeadMotionSynthesizer: not fitted yet; call fit(corpus) or load(path)")
