@@ -123,3 +123,53 @@ def test_analyze_writes_json_and_plot(tmp_path, capsys):
         assert len(row["motion_coefficient"]) == 3 and len(row["range"]) == 3
     assert {"lda_average", "lda_confusion", "anova"} <= set(data)
     assert png.stat().st_size > 10_000
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory):
+    from bayeshead.demo import SHIPPED_CORPUS
+
+    d = tmp_path_factory.mktemp("model") / "m"
+    assert main(["fit", str(SHIPPED_CORPUS), "-o", str(d), "--seed", "0"]) == 0
+    return d
+
+
+def test_fit_synth_evaluate_check(model_dir, tmp_path, capsys):
+    from bayeshead.demo import SHIPPED_CORPUS
+
+    corpus = load_corpus(SHIPPED_CORPUS)
+    meta = json.loads((model_dir / "model.json").read_text())
+    held = [u for u in corpus if u.utterance_id not in set(meta["train_ids"])]
+    u = held[0]
+    out = tmp_path / "takes"
+    assert main(["synth", str(model_dir), "--corpus", str(SHIPPED_CORPUS), "--utterance", u.utterance_id,
+                 "--takes", "3", "--transition-uncertainty", "-o", str(out)]) == 0
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["take_0.bvh", "take_0.csv", "take_1.bvh", "take_1.csv", "take_2.bvh", "take_2.csv", "takes.png"]
+    rows = (out / "take_0.csv").read_text().strip().splitlines()
+    assert rows[0] == "time,pitch,yaw,roll" and abs(len(rows) - 1 - u.motion.shape[0]) <= 1
+    assert main(["evaluate", str(model_dir), str(SHIPPED_CORPUS), "--json", str(tmp_path / "e.json")]) == 0
+    ev = json.loads((tmp_path / "e.json").read_text())
+    assert set(ev["emotions"]) == {"neutral", "sadness", "happiness", "anger"}
+    assert all("cca_synth_mean" in r and "cca_synth_std" in r for r in ev["emotions"].values())
+    assert len(ev["kldr"]["clusters"]) == 16
+    assert main(["check", str(model_dir), str(SHIPPED_CORPUS), "--draws", "200", "--json", str(tmp_path / "c.json")]) == 0
+    chk = json.loads((tmp_path / "c.json").read_text())
+    assert set(chk["training"]["neutral"]) == {"n_distinct", "entropy", "return_rate", "chi2"}
+    assert "log Bayes factor" in capsys.readouterr().out
+
+
+def test_synth_from_wav(model_dir, tmp_path):
+    from scipy.io import wavfile
+
+    sr = 16000
+    t = np.arange(int(1.5 * sr)) / sr
+    f0 = 180 + 40 * np.sin(2 * np.pi * 1.5 * t)
+    x = 0.2 * np.sin(2 * np.pi * np.cumsum(f0) / sr)
+    wavfile.write(tmp_path / "s.wav", sr, (x * 32767).astype(np.int16))
+    assert main(["synth", str(model_dir), "--wav", str(tmp_path / "s.wav"), "--emotion", "happy",
+                 "-o", str(tmp_path / "o")]) == 0
+    rows = (tmp_path / "o" / "take_0.csv").read_text().strip().splitlines()
+    assert abs(len(rows) - 1 - 180) <= 1  # 1.5 s at 120 Hz
+    r = run_cli("synth", model_dir, "--wav", tmp_path / "s.wav", "-o", tmp_path / "o2")
+    assert r.returncode == 1 and "--emotion is required" in r.stderr

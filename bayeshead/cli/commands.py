@@ -192,9 +192,16 @@ def cmd_synth(args) -> int:
         prosody, n_frames, speaker = u.prosody, u.motion.shape[0], u.speaker
         emotion, original, source = args.emotion or u.emotion, u.motion, f"{args.corpus}:{u.utterance_id}"
     mode = args.mode or ("map" if args.takes == 1 else "posterior")
+    transitions = None
+    if args.transition_uncertainty:
+        if mode != "posterior":
+            raise InputError("--transition-uncertainty needs --mode posterior")
+        from bayeshead.bayes.transitions import TransitionPosterior
+
+        transitions = TransitionPosterior.from_model(model)
     takes = model.sample(
         prosody, emotion, args.takes, rng=args.seed, mode=mode, speaker=speaker, n_frames=n_frames,
-        temperature=args.temperature, alpha=args.alpha,
+        temperature=args.temperature, alpha=args.alpha, transitions=transitions,
     )
     with atomic_dir(args.output, force=args.force) as tmp:
         write_takes(tmp, takes.angles)
@@ -234,6 +241,44 @@ def cmd_evaluate(args) -> int:
         syn = model.synthesize(u.prosody, u.emotion, speaker=u.speaker, n_frames=u.motion.shape[0], rng=args.seed)
         plot_evaluation(ev, args.plot, synthesis=syn, original=u.motion)
         _say(f"wrote {args.plot}")
+    return 0
+
+
+def cmd_check(args) -> int:
+    from bayeshead._errors import InputError
+    from bayeshead.bayes.ppc import decoded_label_sequences, posterior_predictive_check
+    from bayeshead.bayes.transitions import TransitionPosterior, shared_vs_separate_log_bayes_factor
+    from bayeshead.data.corpus import load_corpus
+
+    _check_new(args.json, args.force)
+    model = _load_model(args.model)
+    corpus = load_corpus(args.corpus)
+    train_ids = set(model.train_ids_)
+    train = [u for u in corpus if u.utterance_id in train_ids and u.emotion in model.emotions_]
+    held = [u for u in corpus if u.utterance_id not in train_ids and u.emotion in model.emotions_ and u.has_prosody]
+    if not train and not held:
+        raise InputError(f"{args.corpus}: no utterance of the model's emotions to check")
+    posterior = TransitionPosterior.from_model(model, prior_concentration=args.prior)
+    out = {"prior_concentration": args.prior, "n_draws": args.draws, "seed": args.seed}
+    if train:
+        res = posterior_predictive_check(posterior, model.label_sequences(train), n_draws=args.draws, rng=args.seed)
+        print("Posterior predictive checks, training sequences (p = P(T(y_rep) >= T(y))):")
+        print(res.table())
+        out["training"] = res.p_values
+    if held:
+        res = posterior_predictive_check(
+            posterior, decoded_label_sequences(model, held), n_draws=args.draws, rng=args.seed
+        )
+        print("\nPosterior predictive checks, decoder output on held-out sentences:")
+        print(res.table())
+        out["decoded_held_out"] = res.p_values
+    log_bf = shared_vs_separate_log_bayes_factor(model.bigram_.counts_, prior_concentration=args.prior)
+    verdict = "separate transition models per emotion" if log_bf > 0 else "one shared transition model"
+    print(f"\nlog Bayes factor, separate vs shared bigram across emotions: {log_bf:.1f} nats (favours {verdict})")
+    out["log_bayes_factor_separate_vs_shared"] = float(log_bf)
+    if args.json:
+        _write_json(args.json, out, force=args.force)
+        _say(f"wrote {args.json}")
     return 0
 
 
@@ -326,6 +371,10 @@ def register(sub) -> None:
         help="map: the paper's Viterbi path; posterior: sampled cluster paths (default: map for 1 take, else posterior)",
     )
     p.add_argument("--temperature", type=T.positive_float, default=1.0, help="emission tempering of sampled paths (default 1)")
+    p.add_argument(
+        "--transition-uncertainty", action="store_true",
+        help="draw each take's bigram from its Dirichlet posterior (mode posterior)",
+    )
     p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
     p.add_argument("-o", "--output", required=True, type=Path, help="output folder (take_<i>.csv/.bvh, takes.png)")
     p.add_argument("--no-plot", action="store_true", help="do not write synthesis.png")
@@ -342,6 +391,16 @@ def register(sub) -> None:
     p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("check", help="posterior predictive checks of the cluster transitions, Bayes factor")
+    p.add_argument("model", type=Path)
+    p.add_argument("corpus", type=Path)
+    p.add_argument("--draws", type=T.bounded_int(10, 1_000_000), default=1000, help="posterior draws (default 1000)")
+    p.add_argument("--prior", type=T.positive_float, default=0.5, help="Dirichlet prior concentration (default 0.5)")
+    p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the p-values as JSON")
+    p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
+    p.add_argument("--force", action="store_true", help="overwrite an existing JSON file")
+    p.set_defaults(func=cmd_check)
 
     p = sub.add_parser("demo", help="run the main job on the shipped synthetic corpus")
     p.add_argument("-o", "--output", type=Path, default=Path("demo_output"), help="output folder (default demo_output)")
