@@ -57,6 +57,7 @@ def run_demo(output, *, corpus_path=None, seed: int = 0, force: bool = False) ->
         sections.append(text)
         sections.append(_evaluate_stage(model, corpus, tmp, seed))
         sections.append(_synth_stage(model, corpus, tmp, seed))
+        sections.append(_check_stage(model, corpus, tmp, seed))
         elapsed = time.perf_counter() - t0
         sections.append(f"\nTotal wall time: {elapsed:.1f} s\n")
         (tmp / "report.md").write_text("\n".join(s for s in sections if s))
@@ -109,19 +110,55 @@ def _evaluate_stage(model, corpus, folder: Path, seed: int) -> str:
     return f"## Evaluation (held-out sentences)\n\n```\n{text}\n```\n\n![evaluation](evaluation.png)\n\nJSON: `evaluation.json`\n"
 
 
-def _synth_stage(model, corpus, folder: Path, seed: int) -> str:
-    from bayeshead.evaluation.plots import plot_synthesis
+def _synth_stage(model, corpus, folder: Path, seed: int, n_takes: int = 5) -> str:
+    from bayeshead.evaluation.plots import plot_synthesis, plot_takes
     from bayeshead.synthesis.export import write_takes
 
     held = [u for u in corpus if u.utterance_id not in set(model.train_ids_)]
-    lines = ["## Synthesized takes", "", "| utterance | emotion | seconds | files |", "|---|---|---|---|"]
+    lines = [
+        "## Synthesized takes",
+        "",
+        f"For one held-out sentence per emotion: the paper's MAP output (`synthesis.png`, Fig. 3) and "
+        f"{n_takes} posterior takes (FFBS cluster paths, fresh noise) with their 90 % pointwise band.",
+        "",
+        "| utterance | emotion | seconds | diversity (deg) | files |",
+        "|---|---|---|---|---|",
+    ]
     for e in model.emotions_:
         for u in [v for v in held if v.emotion == e][:1]:
-            syn = model.synthesize(u.prosody, e, speaker=u.speaker, n_frames=u.motion.shape[0], rng=seed)
+            n = u.motion.shape[0]
+            syn = model.synthesize(u.prosody, e, speaker=u.speaker, n_frames=n, rng=seed)
+            takes = model.sample(u.prosody, e, n_takes, rng=seed, speaker=u.speaker, n_frames=n)
             out = folder / "takes" / u.utterance_id
-            write_takes(out, syn.angles[None])
+            write_takes(out, takes.angles)
+            write_takes(out, syn.angles[None], prefix="map")
             plot_synthesis(syn, out / "synthesis.png", original=u.motion)
+            plot_takes(takes, out / "takes.png", original=u.motion)
             rel = out.relative_to(folder).as_posix()
-            lines.append(f"| {u.utterance_id} | {e} | {syn.duration:.2f} | `{rel}/take_0.csv`, `.bvh`, `synthesis.png` |")
-    _say("[demo] synthesized one held-out sentence per emotion into takes/")
+            lines.append(
+                f"| {u.utterance_id} | {e} | {syn.duration:.2f} | {takes.diversity():.2f} | "
+                f"`{rel}/` take_0..{n_takes - 1}.csv/.bvh, map_0.csv/.bvh, synthesis.png, takes.png |"
+            )
+            if e == model.emotions_[0]:
+                lines.insert(6, f"![takes]({rel}/takes.png)\n")
+    _say(f"[demo] synthesized the MAP take and {n_takes} posterior takes of one held-out sentence per emotion into takes/")
     return "\n".join(lines) + "\n"
+
+
+def _check_stage(model, corpus, folder: Path, seed: int) -> str:
+    from bayeshead.bayes.ppc import decoded_label_sequences, posterior_predictive_check
+    from bayeshead.bayes.transitions import TransitionPosterior, shared_vs_separate_log_bayes_factor
+
+    _say("[demo] posterior predictive checks of the cluster transitions")
+    post = TransitionPosterior.from_model(model)
+    train = [u for u in corpus if u.utterance_id in set(model.train_ids_)]
+    held = [u for u in corpus if u.utterance_id not in set(model.train_ids_)]
+    r_train = posterior_predictive_check(post, model.label_sequences(train), n_draws=500, rng=seed)
+    r_held = posterior_predictive_check(post, decoded_label_sequences(model, held), n_draws=500, rng=seed)
+    log_bf = shared_vs_separate_log_bayes_factor(model.bigram_.counts_)
+    text = (
+        f"training sequences:\n{r_train.table()}\n\ndecoder output on held-out sentences:\n{r_held.table()}\n\n"
+        f"log Bayes factor separate vs shared bigram: {log_bf:.1f} nats"
+    )
+    print(text)
+    return f"## Posterior predictive checks of the cluster transitions\n\n```\n{text}\n```\n"
