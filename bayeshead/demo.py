@@ -140,7 +140,11 @@ def _synth_stage(model, corpus, folder: Path, seed: int, n_takes: int = 5) -> st
                 f"`{rel}/` take_0..{n_takes - 1}.csv/.bvh, map_0.csv/.bvh, synthesis.png, takes.png |"
             )
             if e == model.emotions_[0]:
-                lines.insert(6, f"![takes]({rel}/takes.png)\n")
+                from bayeshead.evaluation.preview import render_preview, render_strip
+
+                render_preview(syn.angles, out / "preview.gif", title=f"{u.utterance_id} ({e})")
+                render_strip(syn.angles, out / "preview_strip.png")
+                lines.insert(6, f"![takes]({rel}/takes.png)\n\n![preview]({rel}/preview.gif)\n")
     _say(f"[demo] synthesized the MAP take and {n_takes} posterior takes of one held-out sentence per emotion into takes/")
     return "\n".join(lines) + "\n"
 

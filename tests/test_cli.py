@@ -173,3 +173,12 @@ def test_synth_from_wav(model_dir, tmp_path):
     assert abs(len(rows) - 1 - 180) <= 1  # 1.5 s at 120 Hz
     r = run_cli("synth", model_dir, "--wav", tmp_path / "s.wav", "-o", tmp_path / "o2")
     assert r.returncode == 1 and "--emotion is required" in r.stderr
+
+
+def test_synth_preview(model_dir, tmp_path):
+    from bayeshead.demo import SHIPPED_CORPUS
+
+    out = tmp_path / "p"
+    assert main(["synth", str(model_dir), "--corpus", str(SHIPPED_CORPUS), "--utterance", "s000_neutral",
+                 "--preview", "-o", str(out)]) == 0
+    assert (out / "take_0.gif").stat().st_size > 1000 and (out / "take_0_strip.png").is_file()

@@ -209,6 +209,11 @@ def cmd_synth(args) -> int:
             from bayeshead.evaluation.plots import plot_synthesis, plot_takes
 
             plot_takes(takes, tmp / "takes.png", original=original)
+        if args.preview:
+            from bayeshead.evaluation.preview import render_preview, render_strip
+
+            render_preview(takes.angles[0], tmp / "take_0.gif", title=f"{takes.emotion}, take 0")
+            render_strip(takes.angles[0], tmp / "take_0_strip.png")
             if takes.n_takes == 1 and mode == "map":
                 syn = model.synthesize(prosody, emotion, speaker=speaker, alpha=args.alpha, n_frames=n_frames, rng=args.seed)
                 plot_synthesis(syn, tmp / "synthesis.png", original=original)
@@ -217,7 +222,8 @@ def cmd_synth(args) -> int:
         f"synthesized {takes.n_takes} take(s) of {seconds:.2f} s of {takes.emotion} head motion from {source} "
         f"(mode {mode}, seed {args.seed})"
     )
-    _say(f"wrote {args.output}/take_0..{takes.n_takes - 1} (.csv, .bvh)" + ("" if args.no_plot else ", takes.png"))
+    extra = ("" if args.no_plot else ", takes.png") + (", take_0.gif, take_0_strip.png" if args.preview else "")
+    _say(f"wrote {args.output}/take_0..{takes.n_takes - 1} (.csv, .bvh){extra}")
     return 0
 
 
@@ -377,7 +383,8 @@ def register(sub) -> None:
     )
     p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
     p.add_argument("-o", "--output", required=True, type=Path, help="output folder (take_<i>.csv/.bvh, takes.png)")
-    p.add_argument("--no-plot", action="store_true", help="do not write synthesis.png")
+    p.add_argument("--no-plot", action="store_true", help="do not write takes.png / synthesis.png")
+    p.add_argument("--preview", action="store_true", help="also render take 0 as an animated head (take_0.gif) and a strip")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.set_defaults(func=cmd_synth)
 
