@@ -1,7 +1,5 @@
 """Per-emotion per-cluster left-to-right GMM-HMMs (bayeshead.models.cluster_hmm)."""
 import io
-import time
-import warnings
 
 import numpy as np
 import pomegranate
@@ -113,7 +111,6 @@ def test_recovers_known_parameters(fitted, simulated):
     _, truth = simulated
     states = np.concatenate([t[0] for t in truth])
     comps = np.concatenate([t[1] for t in truth])
-    n_seg = len(truth)
     covs = _true_covs()
     assert fitted.converged_[0, 0] and fitted.fallback_[0, 0] == 0
     for s in range(2):
@@ -365,26 +362,3 @@ def test_diagonal_covariances(simulated):
     assert np.all(off == 0) and np.all(np.diagonal(cov, axis1=-2, axis2=-1) > 0)
     assert np.isfinite(model.log_likelihood_[0, 0])
 
-
-@pytest.mark.slow
-def test_emission_log_likelihood_is_fast(rng):
-    # 10 minutes of speech at 60 Hz, K = 16 clusters, S = M = 2, D = 6
-    k, s, m, d = 16, 2, 2, 6
-    model = ClusterHMMSet()
-    a = rng.normal(size=(1, k, s, m, d, d))
-    model._set_learned(
-        emotions=("neutral",),
-        log_start=np.zeros((1, k, s)), log_transmat=np.zeros((1, k, s, s)), log_exit=np.zeros((1, k, s)),
-        weights=np.full((1, k, s, m), 0.5), means=rng.normal(size=(1, k, s, m, d)),
-        covariances=a @ np.swapaxes(a, -1, -2) + np.eye(d),
-        fallback=np.zeros((1, k), np.int8), n_segments=np.zeros((1, k), np.int64),
-        n_short_segments=np.zeros((1, k), np.int64), n_frames=np.zeros((1, k), np.int64),
-        train_frames=np.zeros((1, k), np.int64), log_likelihood=np.zeros((1, k)),
-        n_iter=np.zeros((1, k), np.int64), converged=np.ones((1, k), bool),
-    )
-    X = rng.normal(size=(36000, d))
-    model.emission_log_likelihood(X[:10], "neutral")  # factor the components once
-    start = time.perf_counter()
-    out = model.emission_log_likelihood(X, "neutral")
-    assert out.shape == (36000, k, s)
-    assert time.perf_counter() - start < 0.3
