@@ -1,0 +1,120 @@
+"""The benchmark suite keeps running: ``benchmarks/run.py --quick`` end to end, and its helpers.
+
+The quick run measures every target at small sizes (its numbers are not
+checked: they depend on the machine and its load); what is checked is that
+every section ran and that results.json / results.md have the documented
+schema and agree with each other.
+"""
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+BENCH = REPO / "benchmarks"
+SECTIONS = {"hmm_training", "decoding", "squad", "synthesis", "calibration", "scaling"}
+MACHINE_KEYS = {"cpu", "cores", "python", "numpy", "torch", "pomegranate", "hmmlearn", "numpy-quaternion"}
+
+
+@pytest.fixture(scope="module")
+def common():
+    sys.path.insert(0, str(BENCH))
+    try:
+        import _common
+
+        yield _common
+    finally:
+        sys.path.remove(str(BENCH))
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench")
+    proc = subprocess.run(
+        [sys.executable, str(BENCH / "run.py"), "--quick", "--output", str(out)],
+        capture_output=True, text=True, timeout=600, cwd=REPO,
+    )
+    return proc, out
+
+
+def test_quick_run_succeeds(quick_run):
+    proc, out = quick_run
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (out / "results.json").is_file() and (out / "results.md").is_file()
+    assert not any(p.name.endswith(".tmp") for p in out.iterdir()), "a temporary file was left behind"
+
+
+def test_results_json_schema(quick_run):
+    proc, out = quick_run
+    res = json.loads((out / "results.json").read_text())
+    assert res["quick"] is True
+    assert MACHINE_KEYS <= set(res["machine"]), set(res["machine"])
+    assert res["failed_sections"] == []
+    assert set(res["details"]) == SECTIONS
+    assert {t["section"] for t in res["targets"]} <= SECTIONS
+    # every section but calibration (whose module may be absent) measures something
+    measured = {t["section"] for t in res["targets"] if t["measured"] is not None}
+    assert SECTIONS - {"calibration"} <= measured, measured
+    for t in res["targets"]:
+        assert {"name", "measured", "unit", "target", "met"} <= set(t), t
+        assert isinstance(t["name"], str) and t["name"]
+        assert t["measured"] is None or (isinstance(t["measured"], float) and math.isfinite(t["measured"]))
+        assert t["target"] == f"{t['comparison']} {t['threshold']:g}"
+        if t["measured"] is None:
+            assert t["met"] is None or t["met"] is False, t
+            assert t["note"], "a target without a value must say why"
+        else:
+            ok = t["measured"] <= t["threshold"] if t["comparison"] == "<=" else t["measured"] >= t["threshold"]
+            assert t["met"] in (ok, False), t  # False also when the run itself failed (e.g. no convergence)
+
+
+def test_results_md_lists_every_target(quick_run):
+    proc, out = quick_run
+    res = json.loads((out / "results.json").read_text())
+    md = (out / "results.md").read_text()
+    rows = [line for line in md.splitlines() if line.startswith("| ") and not line.startswith("| target")]
+    assert len(rows) == len(res["targets"])
+    for t, row in zip(res["targets"], rows):
+        assert row.startswith(f"| {t['name']} |")
+        status = {True: "| met", False: "| **missed**", None: "| not measured"}[t["met"]]
+        assert status in row
+    assert md.strip().splitlines()[-1] in proc.stdout  # the table is printed too
+
+
+def test_decoding_paths_agree_with_hmmlearn(quick_run):
+    # an exact check that does not depend on timing: same composite, same emissions
+    _, out = quick_run
+    d = json.loads((out / "results.json").read_text())["details"]
+    assert d["decoding"]["paths_identical"] is True
+    assert d["squad"]["max_angle_difference_deg"] < 1e-6
+
+
+def test_target_met_logic(common):
+    assert common.at_most("a", 1.0, 1.0, "s").met is True
+    assert common.at_most("a", 1.5, 1.0, "s").met is False
+    assert common.at_least("a", 0.5, 1.0, "x").met is False
+    assert common.at_least("a", None, 1.0, "x").met is None
+    assert common.at_most("a", 0.1, 1.0, "s", failed=True).met is False
+    assert common.at_most("a", float("nan"), 1.0, "s").to_json()["measured"] is None
+
+
+def test_power_law_exponent(common, rng):
+    n = np.array([160, 320, 640, 1280])
+    assert common.power_law_exponent(n, 3e-3 * n**1.0) == pytest.approx(1.0, abs=1e-12)
+    assert common.power_law_exponent(n, 2.0 * n**1.5) == pytest.approx(1.5, abs=1e-12)
+    # multiplicative noise of sd s on 4 points moves the slope by about s / sd(log n) ~ s
+    noisy = 5.0 * n ** 1.2 * np.exp(rng.normal(scale=1e-3, size=n.size))
+    assert common.power_law_exponent(n, noisy) == pytest.approx(1.2, abs=1e-2)
+
+
+def test_best_of_keeps_warmup_apart(common):
+    calls = []
+    t = common.best_of(lambda: calls.append(1), repeats=4, warmup=2)
+    assert len(calls) == 6 and len(t.times) == 4 and len(t.warmup) == 2
+    assert t.best == min(t.times)
