@@ -199,9 +199,12 @@ def cmd_synth(args) -> int:
         from bayeshead.bayes.transitions import TransitionPosterior
 
         transitions = TransitionPosterior.from_model(model)
+    calibration = None
+    if not args.uncalibrated and args.alpha is None:
+        calibration = load_model_calibration(args.model, model)
     takes = model.sample(
         prosody, emotion, args.takes, rng=args.seed, mode=mode, speaker=speaker, n_frames=n_frames,
-        temperature=args.temperature, alpha=args.alpha, transitions=transitions,
+        temperature=args.temperature, alpha=args.alpha, transitions=transitions, calibration=calibration,
     )
     with atomic_dir(args.output, force=args.force) as tmp:
         write_takes(tmp, takes.angles)
@@ -248,6 +251,54 @@ def cmd_evaluate(args) -> int:
         plot_evaluation(ev, args.plot, synthesis=syn, original=u.motion)
         _say(f"wrote {args.plot}")
     return 0
+
+
+CALIBRATION_FILE = "calibration.nc"
+
+
+def cmd_calibrate(args) -> int:
+    from bayeshead.bayes.calibration import calibrate
+    from bayeshead.data.corpus import load_corpus
+
+    _check_new(args.json, args.force)
+    model = _load_model(args.model)
+    target = args.model / CALIBRATION_FILE
+    if target.exists() and not args.force:
+        from bayeshead._errors import InputError
+
+        raise InputError(f"{target}: the model already has a calibration; use --force to replace it")
+    corpus = load_corpus(args.corpus)
+    _say(f"[calibrate] emcee: {args.walkers} walkers x {args.steps} steps, {args.replicates} replicates per theta")
+    cal = calibrate(
+        model, corpus, emotions=args.emotions, n_walkers=args.walkers, n_steps=args.steps,
+        n_replicates=args.replicates, rng=args.seed, progress=sys.stderr.isatty(), exact=args.exact,
+    )
+    print(cal.format())
+    cal.to_netcdf(target, model_id=model.model_id_)
+    _say(f"[calibrate] stored the posterior in {target}")
+    if args.json:
+        keys = ("mean", "q05", "q95", "r_hat", "ess_bulk", "ess_tail", "autocorr_time")
+        out = {
+            "emotions": {
+                e: {p: {k: r[k] for k in keys} for p, r in row.items()} for e, row in cal.summary().items()
+            },
+            "seconds": cal.seconds,
+            "seconds_per_likelihood": cal.seconds_per_likelihood,
+            "warnings": list(cal.warnings),
+        }
+        _write_json(args.json, out, force=args.force)
+        _say(f"wrote {args.json}")
+    return 0
+
+
+def load_model_calibration(model_dir, model):
+    """The calibration stored in a model folder, or None."""
+    path = Path(model_dir) / CALIBRATION_FILE
+    if not path.exists():
+        return None
+    from bayeshead.bayes.calibration import load_calibration
+
+    return load_calibration(path, model_id=model.model_id_)
 
 
 def cmd_check(args) -> int:
@@ -383,6 +434,10 @@ def register(sub) -> None:
     )
     p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
     p.add_argument("-o", "--output", required=True, type=Path, help="output folder (take_<i>.csv/.bvh, takes.png)")
+    p.add_argument(
+        "--uncalibrated", action="store_true",
+        help="ignore the model's calibration posterior (default: use it when present; --alpha also disables it)",
+    )
     p.add_argument("--no-plot", action="store_true", help="do not write takes.png / synthesis.png")
     p.add_argument("--preview", action="store_true", help="also render take 0 as an animated head (take_0.gif) and a strip")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
@@ -398,6 +453,19 @@ def register(sub) -> None:
     p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.set_defaults(func=cmd_evaluate)
+
+    p = sub.add_parser("calibrate", help="emcee posterior of alpha and the amplitude gains per emotion")
+    p.add_argument("model", type=Path, help="model folder (the posterior is stored in it)")
+    p.add_argument("corpus", type=Path, help="corpus with the model's training sentences")
+    p.add_argument("--walkers", type=T.bounded_int(8, 4096), default=32, help="emcee walkers (default 32)")
+    p.add_argument("--steps", type=T.bounded_int(10, 1_000_000), default=2000, help="steps per walker (default 2000)")
+    p.add_argument("--replicates", type=T.bounded_int(10, 10000), default=20, help="synthetic replicates per theta (default 20)")
+    p.add_argument("--emotions", nargs="+", default=None, help="emotions to calibrate (default: all of the model's)")
+    p.add_argument("--exact", action="store_true", help="run the full SQUAD pipeline in the likelihood (slower)")
+    p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
+    p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the posterior summary as JSON")
+    p.add_argument("--force", action="store_true", help="replace an existing calibration / JSON file")
+    p.set_defaults(func=cmd_calibrate)
 
     p = sub.add_parser("check", help="posterior predictive checks of the cluster transitions, Bayes factor")
     p.add_argument("model", type=Path)
