@@ -354,6 +354,27 @@ def test_collapsed_component_stops_em_with_a_warning(simulated):
     assert out is None
 
 
+def test_failed_update_stops_em_at_last_good_parameters(simulated, monkeypatch):
+    segments = simulated[0][:80]
+    real = ch._pomegranate_m_step
+    calls = []
+
+    def third_update_fails(*args, **kwargs):
+        calls.append(None)
+        return None if len(calls) == 3 else real(*args, **kwargs)
+
+    kw = dict(n_mixtures=1, tol=0.0, min_segments=1, min_frames=1)
+    reference = ClusterHMMSet(max_iter=2, **kw).fit({("neutral", 0): segments}, n_clusters=1)
+    monkeypatch.setattr(ch, "_pomegranate_m_step", third_update_fails)
+    model = ClusterHMMSet(**kw)
+    with pytest.warns(UserWarning, match=r"emotion='neutral', cluster=0\).*after 2 iterations") as record:
+        model.fit({("neutral", 0): segments}, n_clusters=1)
+    assert record[0].filename == __file__  # the warning points at the caller
+    assert model.n_iter_[0, 0] == 2 and not model.converged_[0, 0]
+    np.testing.assert_array_equal(model.means_, reference.means_)
+    assert model.log_likelihood_[0, 0] == reference.log_likelihood_[0, 0]
+
+
 def test_diagonal_covariances(simulated):
     model = ClusterHMMSet(covariance_type="diag", min_segments=1, min_frames=1)
     model.fit({("happy", 0): simulated[0][:150]}, n_clusters=1)

@@ -276,27 +276,28 @@ def _forward_backward(log_b, pk: _Packing, log_start, log_trans, log_exit):
     """State posteriors (F, S), transition posteriors (F, S, S) and log-likelihoods (N,).
 
     ``xi[p, i, j]`` is the posterior of the transition ``i -> j`` into the
-    frame at packed position ``p`` (zero for first frames).
+    frame at packed position ``p`` (zero for first frames). A segment with
+    zero likelihood (log_p = -inf) gets NaN posteriors; the caller checks
+    ``log_p``. Segments never mix, so that stays confined to its own rows.
     """
     alpha, log_p = _forward(log_b, pk, log_start, log_trans, log_exit)
-    if not np.all(np.isfinite(log_p)):
-        raise BayesheadError("forward pass: a segment has zero likelihood under its HMM")
     beta = _backward(log_b, pk, log_trans, log_exit)
     lp = log_p[pk.rank][:, None]
-    gamma = np.exp(alpha + beta - lp)
     b0 = int(pk.batch_sizes[0])
     xi = np.zeros(log_b.shape + log_b.shape[-1:])
-    if log_b.shape[0] > b0:
-        time = np.repeat(np.arange(pk.batch_sizes.shape[0]), pk.batch_sizes)[b0:]
-        prev = np.arange(b0, log_b.shape[0]) - pk.batch_sizes[time - 1]
-        r = pk.rank[b0:]
-        xi[b0:] = np.exp(
-            alpha[prev][:, :, None]
-            + log_trans[r]
-            + (log_b[b0:] + beta[b0:])[:, None, :]
-            - lp[b0:, :, None]
-        )
-    exit_post = np.exp(alpha[pk.last] + log_exit - log_p[:, None])
+    with np.errstate(invalid="ignore"):  # -inf - (-inf) only for zero-likelihood segments
+        gamma = np.exp(alpha + beta - lp)
+        if log_b.shape[0] > b0:
+            time = np.repeat(np.arange(pk.batch_sizes.shape[0]), pk.batch_sizes)[b0:]
+            prev = np.arange(b0, log_b.shape[0]) - pk.batch_sizes[time - 1]
+            r = pk.rank[b0:]
+            xi[b0:] = np.exp(
+                alpha[prev][:, :, None]
+                + log_trans[r]
+                + (log_b[b0:] + beta[b0:])[:, None, :]
+                - lp[b0:, :, None]
+            )
+        exit_post = np.exp(alpha[pk.last] + log_exit - log_p[:, None])
     return gamma, xi, exit_post, log_p
 
 
@@ -566,13 +567,28 @@ def _baum_welch(datasets, inits, names, *, covariance_type, max_iter, tol, reg_c
     params = list(inits)
     hmms = [_to_pomegranate(p, covariance_type) for p in params]
     previous = np.full(len(datasets), -np.inf)
+    last_good = list(inits)
     results: list[_FitResult | None] = [None] * len(datasets)
     lay = _layout(np.arange(len(datasets)), X, lengths)
+
+    def stop(m, it, why):
+        warnings.warn(
+            f"HMM {names[m]}: Baum-Welch stopped after {it} iterations at the last finite parameters ({why})",
+            UserWarning,
+            stacklevel=5,  # stop < _baum_welch < _train < fit < caller
+        )
+        results[m] = _FitResult(last_good[m], float(previous[m]), it, False)
+
     for it in range(max_iter + 1):
         stats = _e_step(lay, X, params)
         still = []
         for i, m in enumerate(lay.active):
             total = float(stats.log_likelihood[i])
+            if not np.isfinite(total):
+                if it == 0:
+                    raise BayesheadError(f"HMM {names[m]}: a segment has zero likelihood under the initial parameters")
+                stop(m, it - 1, "a segment got zero likelihood")
+                continue
             if it > 0 and total - previous[m] < tol * n_frames[m]:
                 results[m] = _FitResult(params[m], total, it, True)
                 continue
@@ -584,16 +600,11 @@ def _baum_welch(datasets, inits, names, *, covariance_type, max_iter, tol, reg_c
                 stats.transitions[i], stats.starts[i], stats.exits[i],
                 covariance_type=covariance_type, reg_covar=reg_covar,
             )
+            previous[m], last_good[m] = total, params[m]
             if new is None:
-                warnings.warn(
-                    f"HMM {names[m]}: Baum-Welch stopped after {it} iterations at the last finite "
-                    "parameters (a mixture component lost all its frames or the update was not finite)",
-                    UserWarning,
-                    stacklevel=3,
-                )
-                results[m] = _FitResult(params[m], total, it, False)
+                stop(m, it, "a mixture component lost all its frames or the update was not finite")
                 continue
-            previous[m], params[m] = total, new
+            params[m] = new
             still.append(m)
         if not still:
             break
