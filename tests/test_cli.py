@@ -29,7 +29,7 @@ def run_cli(*args):
 
 def test_help_everywhere():
     for args in [[], ["corpus"], ["corpus", "synth"], ["corpus", "import"], ["corpus", "info"],
-                 ["corpus", "export"], ["analyze"], ["demo"]]:
+                 ["corpus", "export"], ["analyze"], ["fit"], ["synth"], ["evaluate"], ["calibrate"], ["check"], ["demo"]]:
         with pytest.raises(SystemExit) as info:
             main([*args, "--help"])
         assert info.value.code == 0
