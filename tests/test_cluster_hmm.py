@@ -5,6 +5,9 @@ import numpy as np
 import pomegranate
 import pytest
 import torch
+from pomegranate.distributions import Normal
+from pomegranate.gmm import GeneralMixtureModel
+from pomegranate.hmm import DenseHMM
 from scipy.special import logsumexp
 from scipy.stats import multivariate_normal
 
@@ -222,8 +225,8 @@ def _ragged_two_level(rng, n=40):
 def test_default_pomegranate_init_fails_where_time_split_does_not(rng):
     segments = _ragged_two_level(rng)
     f32 = lambda a: np.array(a, dtype=np.float32)  # noqa: E731
-    states = [ch.GeneralMixtureModel([ch.Normal(), ch.Normal()], random_state=0) for _ in range(2)]
-    naive = ch.DenseHMM(
+    states = [GeneralMixtureModel([Normal(), Normal()], random_state=0) for _ in range(2)]
+    naive = DenseHMM(
         states, edges=f32([[0.9, 0.1], [0.0, 0.9]]), starts=f32([1, 0]), ends=f32([0, 0.1]),
         max_iter=10, random_state=0,
     )

@@ -76,10 +76,6 @@ import warnings
 from collections.abc import Mapping, Sequence
 
 import numpy as np
-import torch
-from pomegranate.distributions import Normal
-from pomegranate.gmm import GeneralMixtureModel
-from pomegranate.hmm import DenseHMM
 
 from bayeshead._errors import BayesheadError, FileFormatError, InputError
 from bayeshead.data.emotions import EMOTIONS, normalize_emotion
@@ -387,7 +383,8 @@ def _broad_params(segments, *, n_states, n_mixtures, covariance_type, reg_covar)
 
 
 # ----------------------------------------------------------------------------
-# pomegranate bridge
+# pomegranate bridge (torch and pomegranate are imported on first use: importing
+# pomegranate takes seconds, and only fitting needs it)
 
 
 @contextlib.contextmanager
@@ -399,6 +396,8 @@ def _torch_single_thread():
     their synchronisation made each call several times slower (measured:
     a 6 x 6 Cholesky 6 us on one thread, 60 us on two).
     """
+    import torch
+
     previous = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -407,8 +406,13 @@ def _torch_single_thread():
         torch.set_num_threads(previous)
 
 
-def _to_pomegranate(p: _HMMParams, covariance_type: str) -> DenseHMM:
-    """A DenseHMM (float32 throughout) holding the parameters ``p``."""
+def _to_pomegranate(p: _HMMParams, covariance_type: str):
+    """A pomegranate DenseHMM (float32 throughout) holding the parameters ``p``."""
+    import torch
+    from pomegranate.distributions import Normal
+    from pomegranate.gmm import GeneralMixtureModel
+    from pomegranate.hmm import DenseHMM
+
     states = []
     for s in range(p.weights.shape[0]):
         comps = []
@@ -429,7 +433,7 @@ def _to_pomegranate(p: _HMMParams, covariance_type: str) -> DenseHMM:
     )
 
 
-def _from_pomegranate(hmm: DenseHMM, covariance_type: str) -> _HMMParams:
+def _from_pomegranate(hmm, covariance_type: str) -> _HMMParams:
     """Parameters of ``hmm`` in float64, renormalised (pomegranate works in float32)."""
     as64 = lambda t: t.detach().cpu().numpy().astype(np.float64)  # noqa: E731
     trans, exit_ = np.exp(as64(hmm.edges)), np.exp(as64(hmm.ends))
@@ -457,6 +461,8 @@ def _from_pomegranate(hmm: DenseHMM, covariance_type: str) -> _HMMParams:
 
 def _pomegranate_m_step(hmm, X32, gamma, xi_sum, start_sum, exit_sum, *, covariance_type, reg_covar):
     """One M-step by pomegranate from our E-step; None if a component has collapsed."""
+    import torch
+
     for s, gmm in enumerate(hmm.distributions):
         gmm.summarize(X32, sample_weight=torch.from_numpy(np.ascontiguousarray(gamma[:, s : s + 1], np.float32)))
         for comp in gmm.distributions:
@@ -560,6 +566,8 @@ def _baum_welch(datasets, inits, names, *, covariance_type, max_iter, tol, reg_c
     after ``max_iter`` M-steps; its final parameters are those of its last
     E-step, whose log-likelihood is reported.
     """
+    import torch
+
     X = [np.concatenate(d) for d in datasets]
     X32 = [torch.from_numpy(x.astype(np.float32)) for x in X]
     lengths = [np.array([s.shape[0] for s in d], dtype=np.int64) for d in datasets]
