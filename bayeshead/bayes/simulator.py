@@ -53,12 +53,14 @@ Two evaluations of the same simulator:
     the number of frames (about 0.5 ms for 32 thetas and R = 20, with one
     BLAS thread: :func:`single_thread_blas`). Its error against the exact
     pipeline is measured by :func:`surrogate_error` and in the tests. On the
-    shipped corpus (30 sentences, prior draws of theta) it is at most 3e-3
-    deg/s and 6e-4 deg, below 4 % of the replicate standard deviation of
-    every statistic for ``alpha >= 0.1``, an order of magnitude below the
-    Monte Carlo error of the replicate mean (``sd / sqrt(R)``). As
-    ``alpha -> 0`` the replicate spread itself vanishes, while the error of
-    the gain-direction interpolation (about 1e-4 deg/s) does not.
+    shipped corpus (4 emotions x 30 sentences, prior draws of theta) it is
+    at most 3e-5 deg (motion coefficients), 9e-4 deg (ranges) and 0.015
+    deg/s (velocity), below 3 % of the replicate standard deviation of every
+    statistic for ``alpha >= 0.1``: an order of magnitude below the Monte
+    Carlo error of the replicate mean (``sd / sqrt(R)``, 22 % of sd for R =
+    20). As ``alpha -> 0`` the replicate spread itself vanishes while the
+    error of the gain-direction interpolation (about 1e-3 deg/s) does not:
+    for ``alpha < 0.1`` the error reaches 35 % of that (tiny) sd.
 """
 from __future__ import annotations
 
