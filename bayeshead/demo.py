@@ -55,8 +55,10 @@ def run_demo(output, *, corpus_path=None, seed: int = 0, force: bool = False) ->
         sections.append(_analysis_stage(corpus, tmp))
         model, text = _fit_stage(corpus, tmp, seed)
         sections.append(text)
+        calibration, text = _calibrate_stage(model, corpus, tmp, seed)
+        sections.append(text)
         sections.append(_evaluate_stage(model, corpus, tmp, seed))
-        sections.append(_synth_stage(model, corpus, tmp, seed))
+        sections.append(_synth_stage(model, corpus, tmp, seed, calibration=calibration))
         sections.append(_check_stage(model, corpus, tmp, seed))
         elapsed = time.perf_counter() - t0
         sections.append(f"\nTotal wall time: {elapsed:.1f} s\n")
@@ -95,6 +97,44 @@ def _fit_stage(corpus, folder: Path, seed: int):
     )
 
 
+DEMO_CHAINS = {"n_walkers": 32, "n_steps": 500}
+
+
+def _calibrate_stage(model, corpus, folder: Path, seed: int):
+    import warnings
+
+    from bayeshead.bayes.calibration import CalibrationWarning, calibrate
+    from bayeshead.bayes.plots import plot_calibration
+
+    w, n = DEMO_CHAINS["n_walkers"], DEMO_CHAINS["n_steps"]
+    _say(
+        f"[demo] calibrate alpha and the gains per emotion with emcee: SHORT chains for the demo "
+        f"({w} walkers x {n} steps; `bayeshead calibrate` defaults to 2000 steps)"
+    )
+    with warnings.catch_warnings(record=True) as caught:  # short chains: diagnostics go into the report
+        warnings.simplefilter("always", CalibrationWarning)
+        cal = calibrate(model, corpus, n_walkers=w, n_steps=n, rng=seed)
+    for c in caught:
+        if not issubclass(c.category, CalibrationWarning):
+            warnings.warn_explicit(c.message, c.category, c.filename, c.lineno)
+    cal.to_netcdf(folder / "model" / "calibration.nc", model_id=model.model_id_)
+    (folder / "calibration.json").write_text(json.dumps(cal.to_json_dict(), indent=2, allow_nan=False) + "\n")
+    plot_calibration(cal, folder / "calibration.png")
+    text = cal.format()
+    print(text)
+    note = (
+        f"Short chains for the demo ({w} walkers x {n} steps, {cal.n_burn} burn-in); "
+        f"`bayeshead calibrate MODEL CORPUS` runs 2000 steps by default. "
+        + ("Diagnostics that the short run misses are listed at the end of the table." if cal.warnings else
+           "Every R-hat <= 1.01 and ESS >= 400 even so.")
+    )
+    return cal, (
+        f"## Calibration posterior (emcee, Bayesian synthetic likelihood)\n\n{note}\n\n```\n{text}\n```\n\n"
+        f"![calibration](calibration.png)\n\nStored with the model as `model/calibration.nc` (arviz InferenceData); "
+        f"JSON: `calibration.json`\n"
+    )
+
+
 def _evaluate_stage(model, corpus, folder: Path, seed: int) -> str:
     from bayeshead.evaluation.evaluate import evaluate
     from bayeshead.evaluation.plots import plot_evaluation
@@ -110,7 +150,7 @@ def _evaluate_stage(model, corpus, folder: Path, seed: int) -> str:
     return f"## Evaluation (held-out sentences)\n\n```\n{text}\n```\n\n![evaluation](evaluation.png)\n\nJSON: `evaluation.json`\n"
 
 
-def _synth_stage(model, corpus, folder: Path, seed: int, n_takes: int = 5) -> str:
+def _synth_stage(model, corpus, folder: Path, seed: int, n_takes: int = 5, calibration=None) -> str:
     from bayeshead.evaluation.plots import plot_synthesis, plot_takes
     from bayeshead.synthesis.export import write_takes
 
@@ -119,7 +159,9 @@ def _synth_stage(model, corpus, folder: Path, seed: int, n_takes: int = 5) -> st
         "## Synthesized takes",
         "",
         f"For one held-out sentence per emotion: the paper's MAP output (`synthesis.png`, Fig. 3) and "
-        f"{n_takes} posterior takes (FFBS cluster paths, fresh noise) with their 90 % pointwise band.",
+        f"{n_takes} posterior takes (FFBS cluster paths, "
+        + ("alpha and gains drawn from the calibration posterior, " if calibration is not None else "")
+        + "fresh noise) with their 90 % pointwise band.",
         "",
         "| utterance | emotion | seconds | diversity (deg) | files |",
         "|---|---|---|---|---|",
@@ -128,7 +170,7 @@ def _synth_stage(model, corpus, folder: Path, seed: int, n_takes: int = 5) -> st
         for u in [v for v in held if v.emotion == e][:1]:
             n = u.motion.shape[0]
             syn = model.synthesize(u.prosody, e, speaker=u.speaker, n_frames=n, rng=seed)
-            takes = model.sample(u.prosody, e, n_takes, rng=seed, speaker=u.speaker, n_frames=n)
+            takes = model.sample(u.prosody, e, n_takes, rng=seed, speaker=u.speaker, n_frames=n, calibration=calibration)
             out = folder / "takes" / u.utterance_id
             write_takes(out, takes.angles)
             write_takes(out, syn.angles[None], prefix="map")

@@ -6,6 +6,7 @@ based calibration, the shipped corpus) are marked slow.
 """
 from __future__ import annotations
 
+import json
 import math
 import warnings
 
@@ -268,6 +269,26 @@ def test_prior_draws_follow_its_density(kind, rng):
     assert np.trapezoid(np.exp(prior.log_prob(pts) - others), grid) == pytest.approx(1.0, rel=1e-3)
 
 
+@pytest.mark.parametrize("kind", ["uniform", "halfnormal"])
+def test_prior_quantiles_match_its_draws(kind, rng):
+    """Exact prior quantiles against the empirical ones of 20000 draws: the empirical q-quantile's
+    standard error is sqrt(q (1 - q) / n) / f(x_q); 5 of them (with the density estimated from the draws)."""
+    prior = Prior(alpha=kind, alpha_scale=3.0 if kind == "uniform" else 1.0)
+    n, qs = 20000, np.array([0.05, 0.5, 0.95])
+    theta = to_theta(prior.sample(n, rng=rng))
+    exact = prior.quantile(qs)
+    assert exact.shape == (3, prior.ndim)
+    for j in range(prior.ndim):
+        x = np.sort(theta[:, j])
+        emp = np.quantile(x, qs)
+        h = 0.02  # density at the quantile from the fraction of draws within +- h (in probability)
+        dens = 2 * h / (np.quantile(x, np.minimum(qs + h, 1)) - np.quantile(x, np.maximum(qs - h, 0)))
+        se = np.sqrt(qs * (1 - qs) / n) / dens
+        assert np.all(np.abs(emp - exact[:, j]) < 5 * se), (prior.names[j], emp, exact[:, j])
+    with pytest.raises(InputError, match="q: expected probabilities"):
+        prior.quantile([1.5])
+
+
 def test_prior_rejects_bad_settings_and_is_zero_outside_its_support():
     with pytest.raises(InputError, match="prior.alpha"):
         Prior(alpha="gamma")
@@ -380,6 +401,17 @@ def test_calibrate_result_and_files(small, tmp_path):
         load_calibration(other)
     with pytest.raises(FileFormatError, match="no such"):
         load_calibration(tmp_path / "missing.nc")
+
+    js = cal.to_json_dict()
+    json.dumps(js, allow_nan=False)  # plain JSON types
+    assert js["emotions"] == cal.summary() and js["n_walkers"] == 12 and js["n_steps"] == 60
+    assert js["warnings"] == list(cal.warnings) and js["seconds_per_likelihood"] == cal.seconds_per_likelihood
+    from bayeshead.bayes.plots import plot_calibration
+
+    fig = plot_calibration(cal, tmp_path / "calibration.png")
+    assert (tmp_path / "calibration.png").stat().st_size > 0 and len(fig.axes) == len(cal.parameters)
+    with pytest.raises(InputError, match="level"):
+        plot_calibration(cal, level=1.5)
 
 
 def test_calibrate_input_errors(small):

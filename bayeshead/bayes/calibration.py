@@ -35,20 +35,26 @@ replicates' log statistics.
   eps)``, ``eps ~ N(0, I)``, with its own prior and posterior. Without it
   (``Prior(discrepancy_scale=None)``: plain BSL) a model that cannot match
   the statistics jointly is pushed to whatever inflates the replicate
-  variance most (on the shipped corpus: alpha at its upper bound and a gain
-  of 12 on one angle), a known failure of synthetic likelihood under
-  misspecification (Frazier & Drovandi 2021). On the shipped corpus the
+  variance most, a known failure of synthetic likelihood under
+  misspecification (Frazier & Drovandi 2021). On the shipped corpus plain
+  BSL puts alpha at its upper bound (2.94-3.0) in 6 of 8 emotion x seed
+  runs, and two seeds of the common random numbers give gains with
+  disjoint 90 % intervals (e.g. anger's roll gain 0.55-0.61 against
+  0.16-0.19): an artefact, not an estimate. On the shipped corpus the
   model cannot match the statistics jointly (the decoded paths' ranges are
   too large for their motion coefficients, the velocity is not spiky
   enough), and ``delta`` comes out at 0.15 to 0.3.
 - A relative ridge ``Sigma_ii * ridge`` (default 1e-9) only guards against
-  round-off; a covariance that is still not positive definite (alpha = 0
-  without discrepancy: every replicate is the same) gives ``-inf``.
+  round-off; a covariance that is still singular (alpha -> 0 without the
+  discrepancy: replicates identical up to rounding) gives ``-inf``.
 
 Parameters and priors
 ---------------------
-Sampled as ``u = (alpha, log a_pitch, log a_yaw, log a_roll[, delta])``
-and reported as ``(alpha, gain_pitch, gain_yaw, gain_roll[, discrepancy])``.
+Sampled as ``u = (sqrt(alpha), log a_pitch, log a_yaw, log a_roll[,
+delta])`` and reported as ``(alpha, gain_pitch, gain_yaw, gain_roll[,
+discrepancy])``. The square root turns a posterior piled against alpha = 0
+(the shipped corpus) into a smooth bump, which the moves below sample
+twice as efficiently.
 :class:`Prior`: ``alpha ~ Uniform(0, 3)`` by default (its support is the
 surrogate's domain), or a half-normal truncated at ``alpha_max``;
 ``log a_d ~ Normal(0, 0.5)`` independently (a gain of 1 at the prior median;
@@ -65,9 +71,10 @@ steps, discarded) uses differential-evolution moves (80 % ``DEMove``, 20 %
 steps add, with probability 1/2, an independence Metropolis-Hastings move
 from a multivariate t (5 degrees of freedom) fitted to the second half of
 the burn-in: a fixed kernel, so the kept chain is a valid MCMC, and the
-autocorrelation time falls from about 25 steps (stretch or DE moves alone)
-to about 8, which is what makes R-hat <= 1.01 reachable with the walkers
-as chains. Randomness: every draw comes from the ``rng`` given; emcee's own
+autocorrelation time falls from about 25-45 steps (stretch or DE moves
+alone) to 5-10, which is what makes R-hat <= 1.01 reachable with the
+walkers as chains (split R-hat is about sqrt(1 + 2 tau / N) for N kept
+steps even when converged). Randomness: every draw comes from the ``rng`` given; emcee's own
 ``RandomState`` is seeded from it through the initial :class:`emcee.State`,
 so numpy's global random state is neither used nor changed.
 
@@ -191,22 +198,26 @@ class Prior:
         return len(self.names)
 
     def log_prob(self, u) -> np.ndarray:
-        """Log prior density of ``u = (alpha, log gains[, delta])`` ``(n, ndim)``; ``-inf`` outside the support.
+        """Log prior density of the sampling coordinates ``u = (sqrt(alpha), log gains[, delta])`` ``(n, ndim)``.
 
-        Normalised (the truncated half-normal up to its lost tail mass).
+        A density in ``u`` (the Jacobian ``2 sqrt(alpha)`` of the square root
+        included), normalised (the truncated half-normal up to its lost tail
+        mass); ``-inf`` outside the support (which excludes alpha = 0, a set
+        of measure zero).
         """
         u = np.atleast_2d(np.asarray(u, dtype=float))
         if u.shape[1] != self.ndim:
             raise InputError(f"u: expected {self.ndim} columns {self.names}, got shape {u.shape}")
-        alpha, lg = u[:, 0], u[:, 1:4]
         finite = np.all(np.isfinite(u), axis=1)
-        uf = np.where(finite[:, None], u, 0.0)
-        alpha, lg = uf[:, 0], uf[:, 1:4]
-        inside = finite & (alpha >= 0) & (alpha <= self.upper) & np.all(np.abs(lg) <= LOG_GAIN_LIMIT, axis=1)
+        uf = np.where(finite[:, None], u, 1.0)
+        root, lg = uf[:, 0], uf[:, 1:4]
+        alpha = root * root
+        inside = finite & (root > 0) & (alpha <= self.upper) & np.all(np.abs(lg) <= LOG_GAIN_LIMIT, axis=1)
+        jacobian = np.log(2.0 * np.where(root > 0, root, 1.0))
         if self.alpha == "uniform":
-            lp = np.full(alpha.shape, -math.log(self.upper))
+            lp = jacobian - math.log(self.upper)
         else:
-            lp = _half_normal_logpdf(alpha, self.alpha_scale)
+            lp = jacobian + _half_normal_logpdf(alpha, self.alpha_scale)
         sd = self.log_gain_sd
         lp = lp + np.sum(-0.5 * (lg / sd) ** 2 - math.log(sd) - 0.5 * math.log(2 * math.pi), axis=1)
         if self.discrepancy_scale is not None:
@@ -215,8 +226,29 @@ class Prior:
             lp = lp + _half_normal_logpdf(delta, self.discrepancy_scale)
         return np.where(inside, lp, -np.inf)
 
+    def quantile(self, q) -> np.ndarray:
+        """Prior quantiles of the reported parameters ``(alpha, gains[, discrepancy])``, ``(len(q), ndim)``.
+
+        Exact (the marginals are independent): alpha uniform or truncated
+        half-normal, each gain log-normal, the discrepancy half-normal.
+        """
+        from scipy import stats
+
+        q = np.atleast_1d(np.asarray(q, dtype=float))
+        if np.any(~np.isfinite(q)) or np.any((q < 0) | (q > 1)):
+            raise InputError(f"q: expected probabilities in [0, 1], got {q.tolist()}")
+        if self.alpha == "uniform":
+            alpha = q * self.upper
+        else:
+            alpha = stats.halfnorm.ppf(q * stats.halfnorm.cdf(self.upper / self.alpha_scale)) * self.alpha_scale
+        gain = np.exp(stats.norm.ppf(q) * self.log_gain_sd)
+        cols = [alpha] + [gain] * 3
+        if self.discrepancy_scale is not None:
+            cols.append(stats.halfnorm.ppf(q) * self.discrepancy_scale)
+        return np.stack(cols, axis=1)
+
     def sample(self, n: int, *, rng=None) -> np.ndarray:
-        """``n`` draws of ``u = (alpha, log gains[, delta])``, ``(n, ndim)``."""
+        """``n`` draws of ``u = (sqrt(alpha), log gains[, delta])``, ``(n, ndim)``."""
         gen = as_generator(rng)
         if self.alpha == "uniform":
             alpha = gen.uniform(0.0, self.upper, n)
@@ -226,7 +258,7 @@ class Prior:
             while np.any(bad):  # truncation: redraw the (rare) excess
                 alpha[bad] = np.abs(gen.standard_normal(int(bad.sum()))) * self.alpha_scale
                 bad = alpha > self.upper
-        cols = [alpha[:, None], np.clip(gen.normal(0.0, self.log_gain_sd, (n, 3)), -LOG_GAIN_LIMIT, LOG_GAIN_LIMIT)]
+        cols = [np.sqrt(alpha)[:, None], np.clip(gen.normal(0.0, self.log_gain_sd, (n, 3)), -LOG_GAIN_LIMIT, LOG_GAIN_LIMIT)]
         if self.discrepancy_scale is not None:
             cols.append(np.abs(gen.standard_normal((n, 1))) * self.discrepancy_scale)
         return np.concatenate(cols, axis=1)
@@ -240,19 +272,21 @@ def _half_normal_logpdf(x: np.ndarray, scale: float) -> np.ndarray:
 
 
 def to_theta(u) -> np.ndarray:
-    """Sampling coordinates -> reported ones: ``(alpha, log gains[, delta])`` -> ``(alpha, gains[, delta])``."""
+    """Sampling coordinates -> reported ones: ``(sqrt(alpha), log gains[, delta])`` -> ``(alpha, gains[, delta])``."""
     u = np.atleast_2d(np.asarray(u, dtype=float))
     out = u.copy()
+    out[:, 0] = u[:, 0] ** 2
     out[:, 1:4] = np.exp(u[:, 1:4])
     return out
 
 
 def to_u(theta) -> np.ndarray:
-    """Inverse of :func:`to_theta`; gains must be positive."""
+    """Inverse of :func:`to_theta`; alpha must be >= 0 and the gains positive."""
     th = np.atleast_2d(np.asarray(theta, dtype=float))
-    if np.any(th[:, 1:4] <= 0):
-        raise InputError(f"theta: gains must be positive, got minimum {th[:, 1:4].min():.4g}")
+    if np.any(th[:, 1:4] <= 0) or np.any(th[:, 0] < 0):
+        raise InputError(f"theta: expected alpha >= 0 and positive gains, got {th.tolist()}")
     out = th.copy()
+    out[:, 0] = np.sqrt(th[:, 0])
     out[:, 1:4] = np.log(th[:, 1:4])
     return out
 
@@ -473,7 +507,7 @@ def _check_run(n_walkers, n_steps, n_burn, thin, ndim: int) -> tuple[int, int, i
 
 def _bounds(prior: Prior) -> tuple[np.ndarray, np.ndarray]:
     lower = [0.0] + [-LOG_GAIN_LIMIT] * 3 + ([0.0] if prior.ndim > 4 else [])
-    upper = [prior.upper] + [LOG_GAIN_LIMIT] * 3 + ([np.inf] if prior.ndim > 4 else [])
+    upper = [math.sqrt(prior.upper)] + [LOG_GAIN_LIMIT] * 3 + ([np.inf] if prior.ndim > 4 else [])
     return np.asarray(lower), np.asarray(upper)
 
 
@@ -499,7 +533,7 @@ def _start(logpost: LogPosterior, prior: Prior, n_walkers: int, gen: np.random.G
         options={"xatol": 1e-7, "fatol": 1e-7, "maxiter": 4000, "maxfev": 400 if logpost.exact else 8000},
     )
     mode = res.x if np.isfinite(res.fun) and res.fun <= -lp.max() else best
-    scale = np.r_[0.01 * prior.upper, [0.01] * 3, [0.01 * prior.discrepancy_scale] if prior.ndim > 4 else []]
+    scale = np.r_[0.01 * math.sqrt(prior.upper), [0.01] * 3, [0.01 * prior.discrepancy_scale] if prior.ndim > 4 else []]
     cov = None
     for _ in range(2):  # second pass: steps from the first pass's posterior sd
         hess = _hessian(logpost, np.clip(mode, lower + 2 * scale, upper - 2 * scale), scale)
@@ -873,9 +907,11 @@ class Calibration:
     idata : arviz.InferenceData
         ``posterior``: ``alpha``, ``gain_pitch``, ``gain_yaw``, ``gain_roll``
         (and ``discrepancy`` when sampled) with dims ``(chain, draw,
-        emotion)`` (chain = emcee walker, after burn-in and thinning); ``sample_stats``: ``lp`` (log posterior),
-        ``accepted`` ``(chain, draw, emotion)``, ``acceptance_fraction``
-        ``(chain, emotion)``, ``autocorr_time`` ``(emotion, parameter)``;
+        emotion)`` (chain = emcee walker, after burn-in and thinning);
+        ``sample_stats``: ``lp`` (log posterior in the sampling
+        coordinates), ``accepted`` ``(chain, draw, emotion)``,
+        ``acceptance_fraction`` ``(chain, emotion)``, ``autocorr_time``
+        ``(emotion, parameter)`` (steps);
         ``posterior_predictive`` and ``observed_data``: ``statistics`` over
         the ``statistic`` coordinate (:data:`STATISTICS`).
     emotions : tuple of str
@@ -1037,6 +1073,19 @@ class Calibration:
         e = self._name(emotion)
         post = self.idata.posterior
         return np.stack([np.asarray(post[p].sel(emotion=e).values).ravel() for p in PARAMETERS], axis=1)
+
+    def to_json_dict(self) -> dict:
+        """The summary as plain JSON types: ``emotions.<e>.<param>.{mean, q05, q95, r_hat, ess_bulk, ess_tail,
+        autocorr_time}``, plus ``seconds``, ``seconds_per_likelihood``, the run settings and ``warnings``."""
+        return {
+            "emotions": self.summary(),
+            "seconds": float(self.seconds),
+            "seconds_per_likelihood": float(self.seconds_per_likelihood),
+            "n_walkers": int(self.idata.posterior.sizes["chain"]),
+            "n_steps": self.n_steps,
+            "n_burn": self.n_burn,
+            "warnings": list(self.warnings),
+        }
 
     def format(self) -> str:
         """A table of posterior means, 90 % intervals and diagnostics."""
