@@ -154,8 +154,9 @@ def quat_log(q) -> np.ndarray:
     q = _as_quat(q)
     size = _nonzero_norm(q, "q")
     angle, axis = _axis_angle(_first(q))
-    # atan2(|v|, w) == pi exactly iff |v| = 0 and w < 0: choose the x axis there.
-    axis[0] = np.where(angle == np.pi, 1.0, axis[0])
+    # A negative real quaternion has no direction: choose the x axis there. Test the axis itself, not
+    # atan2(|v|, w) == pi, which also holds for a tiny non-zero |v| (e.g. 1e-62) with w = -1.
+    axis[0] = np.where((angle == np.pi) & ~np.any(axis != 0, axis=0), 1.0, axis[0])
     out = np.empty(q.shape)
     out[..., 0] = np.log(size)
     out[..., 1:] = _last(axis * angle)
