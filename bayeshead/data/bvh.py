@@ -29,6 +29,8 @@ from bayeshead.geometry.rotations import rotation_to_euler, unwrap_degrees
 
 _ROT_CHANNELS = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
 _POS_CHANNELS = {"Xposition", "Yposition", "Zposition"}
+MAX_DEPTH = 200
+"""Deepest joint nesting read (a human skeleton is a few tens deep); deeper files are refused."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,8 +154,10 @@ def parse_bvh(path) -> BVH:
         except ValueError:
             raise InputError(f"{path}: line {line}: expected a number for {what}, got {tok!r}") from None
 
-    def joint(parent: int, is_end: bool) -> None:
+    def joint(parent: int, is_end: bool, depth: int) -> None:
         nonlocal n_channels
+        if depth > MAX_DEPTH:
+            raise InputError(f"{path}: line {toks[pos - 1][0]}: joints nested deeper than {MAX_DEPTH} levels")
         if is_end:
             take("End Site name")  # "Site"
         else:
@@ -183,12 +187,12 @@ def parse_bvh(path) -> BVH:
                 return
             if tok not in ("JOINT", "End"):
                 raise InputError(f"{path}: line {line}: unexpected token {tok!r} in hierarchy")
-            joint(index, tok == "End")
+            joint(index, tok == "End", depth + 1)
 
     line, tok = take("ROOT")
     if tok != "ROOT":
         raise InputError(f"{path}: line {line}: expected ROOT, got {tok!r}")
-    joint(-1, False)
+    joint(-1, False, 0)
     if pos != len(toks):
         raise InputError(f"{path}: line {toks[pos][0]}: unexpected {toks[pos][1]!r} after the hierarchy")
     lines = [ln for ln in motion_text.splitlines() if ln.strip()]

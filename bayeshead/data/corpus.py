@@ -407,11 +407,20 @@ def save_corpus(corpus: Corpus, path, *, force: bool = True) -> Path:
     Relative audio paths, and absolute ones under the file's folder, are stored
     relative to that folder.
     """
-    from bayeshead._io import atomic_path
+    from bayeshead._io import atomic_path, check_output_file, write_bytes
 
-    path = Path(path)
+    path = check_output_file(path, force=force)
     ds = corpus_to_dataset(corpus, folder=path.parent)
     encoding = {name: {"zlib": True, "complevel": 4} for name in ("motion", "prosody", "markers") if name in ds}
+    try:
+        # In memory first: HDF5 handles a failing disk write (full disk) badly, with
+        # tracebacks from finalisers or a crash; a plain Python write fails cleanly.
+        data = ds.to_netcdf(engine="h5netcdf", encoding=encoding, invalid_netcdf=False)
+    except ValueError:  # xarray before 2025 writes netCDF-4 bytes only through a file
+        data = None
+    if data is not None:
+        write_bytes(path, data, force=force)
+        return path
     with atomic_path(path, force=force) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding, invalid_netcdf=False)
     return path
@@ -429,6 +438,8 @@ def load_corpus(path) -> Corpus:
     import xarray as xr
 
     path = Path(path)
+    if path.is_dir():
+        raise FileFormatError(f"{path}: is a folder; expected a corpus file (.nc)")
     if not path.is_file():
         raise FileFormatError(f"{path}: no such corpus file")
     if path.stat().st_size == 0:

@@ -27,6 +27,7 @@ spanning the head motion.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 from pathlib import Path
@@ -35,7 +36,7 @@ from bayeshead._errors import InputError
 from bayeshead.data.corpus import MOTION_RATE, Corpus, Utterance
 from bayeshead.data.emotions import normalize_emotion
 from bayeshead.data.motion_io import _read_text, read_motion
-from bayeshead.data.resample import resample_rotations, warn_if_radians
+from bayeshead.data.resample import resample_rotations, warn_if_implausible_degrees, warn_if_radians
 from bayeshead.features.markers import head_pose_from_markers, read_marker_csv
 
 REQUIRED_COLUMNS = ("utterance_id", "emotion", "audio", "motion")
@@ -51,11 +52,13 @@ def read_manifest(path) -> list[dict]:
     if path.is_dir():
         path = path / "manifest.csv"
     text = _read_text(path, "manifest")
-    reader = csv.reader(io.StringIO(text))
+    reader = csv.reader(io.StringIO(text, newline=""))
     try:
         rows = [r for r in reader if any(c.strip() for c in r)]
     except csv.Error as exc:
         raise InputError(f"{path}: malformed CSV ({exc})") from None
+    if not rows:
+        raise InputError(f"{path}: manifest has no header; expected {','.join(REQUIRED_COLUMNS)}")
     header = [c.strip() for c in rows[0]]
     missing = [c for c in REQUIRED_COLUMNS if c not in header]
     if missing:
@@ -94,6 +97,22 @@ def read_manifest(path) -> list[dict]:
 def _resolve(base: Path, value: str) -> Path:
     p = Path(value).expanduser()
     return p if p.is_absolute() else (base / p)
+
+
+def _check_file(path: Path, where: str, column: str) -> None:
+    if path.is_dir():
+        raise InputError(f"{where}, column {column}: {path} is a folder; expected a file")
+    if not path.is_file():
+        raise InputError(f"{where}, column {column}: no such file {path}")
+
+
+@contextlib.contextmanager
+def _cell(where: str, column: str):
+    """Prefix errors about a file with the manifest row and column that named it."""
+    try:
+        yield
+    except InputError as exc:
+        raise InputError(f"{where}, column {column}: {exc}") from None
 
 
 def import_corpus(
@@ -144,26 +163,29 @@ def import_corpus(
         markers = None
         if row.get("markers"):
             markers_path = _resolve(base, row["markers"])
-            if not markers_path.is_file():
-                raise InputError(f"{where}, column markers: no such file {markers_path}")
-            track = read_marker_csv(markers_path)
+            _check_file(markers_path, where, "markers")
+            with _cell(where, "markers"):
+                track = read_marker_csv(markers_path)
             markers = track.markers
         if row["motion"]:
             motion_path = _resolve(base, row["motion"])
-            if not motion_path.is_file():
-                raise InputError(f"{where}, column motion: no such file {motion_path}")
-            times, angles = read_motion(motion_path, bvh_joint=bvh_joint, bvh_reference=bvh_reference)
+            _check_file(motion_path, where, "motion")
+            with _cell(where, "motion"):
+                times, angles = read_motion(motion_path, bvh_joint=bvh_joint, bvh_reference=bvh_reference)
             warn_if_radians(angles, where=str(motion_path))
+            warn_if_implausible_degrees(angles, where=str(motion_path))
+            column = "motion"
         else:
-            motion_path = markers_path
-            times, angles = track.times, head_pose_from_markers(track.markers).angles
-        motion = resample_rotations(times, angles, rate=MOTION_RATE, where=str(motion_path))
+            motion_path, column = markers_path, "markers"
+            with _cell(where, column):
+                times, angles = track.times, head_pose_from_markers(track.markers).angles
+        with _cell(where, column):
+            motion = resample_rotations(times, angles, rate=MOTION_RATE, where=str(motion_path))
         audio = None
         feats = None
         if row["audio"]:
             audio_path = _resolve(base, row["audio"])
-            if not audio_path.is_file():
-                raise InputError(f"{where}, column audio: no such file {audio_path}")
+            _check_file(audio_path, where, "audio")
             audio = str(audio_path)
             if prosody:
                 feats = _extract(audio_path, motion.shape[0], pitch_floor, pitch_ceiling, where)
@@ -194,12 +216,14 @@ def _extract(audio_path: Path, n_motion: int, floor, ceiling, where: str):
     from bayeshead.features.derivatives import n_prosody_frames
     from bayeshead.features.prosody import extract_prosody
 
-    audio = load_audio(audio_path)
+    with _cell(where, "audio"):
+        audio = load_audio(audio_path)
     motion_s = n_motion / MOTION_RATE
     if abs(audio.duration - motion_s) > MAX_DURATION_MISMATCH_S + 0.05 * motion_s:
         raise InputError(
             f"{where}: audio {audio_path.name} lasts {audio.duration:.3f} s but the head motion "
             f"{motion_s:.3f} s; expected recordings of the same utterance"
         )
-    pro = extract_prosody(audio, pitch_floor=floor, pitch_ceiling=ceiling, n_frames=n_prosody_frames(n_motion))
+    with _cell(where, "audio"):
+        pro = extract_prosody(audio, pitch_floor=floor, pitch_ceiling=ceiling, n_frames=n_prosody_frames(n_motion))
     return pro.features

@@ -11,8 +11,15 @@ from bayeshead.data.corpus import MOTION_RATE
 from bayeshead.geometry.rotations import euler_to_rotation, rotation_to_euler, unwrap_degrees
 
 
+MAX_MOTION_SECONDS = 4 * 3600.0
+"""Longest head-motion recording accepted (s). One utterance is seconds long; a
+span of hours means time stamps in another unit, and resampling days of
+"motion" to 120 Hz would exhaust memory."""
+
+
 def check_times(times, *, where: str) -> np.ndarray:
-    """Validate time stamps: finite, strictly increasing, at least two.
+    """Validate time stamps: finite, strictly increasing, at least two, spanning
+    at most :data:`MAX_MOTION_SECONDS`.
 
     Errors name ``where`` and the 1-based data row of the first bad stamp.
     """
@@ -30,6 +37,12 @@ def check_times(times, *, where: str) -> np.ndarray:
             f"{where}: row {i + 1}: time stamp {t[i]} is {kind} (previous {t[i - 1]}); "
             "expected strictly increasing times in seconds"
         )
+    span = t[-1] - t[0]
+    if span > MAX_MOTION_SECONDS:
+        raise InputError(
+            f"{where}: time stamps span {span:.6g} s (from {t[0]:.6g} to {t[-1]:.6g}); expected one "
+            f"utterance of at most {MAX_MOTION_SECONDS / 3600:g} h, with times in seconds"
+        )
     return t
 
 
@@ -46,6 +59,27 @@ def warn_if_radians(angles, *, where: str) -> None:
         warnings.warn(
             f"{where}: head angles span at most {span:.3g} and stay within +-pi: "
             "are they radians? bayeshead expects degrees",
+            BayesheadWarning,
+            stacklevel=3,
+        )
+
+
+def warn_if_implausible_degrees(angles, *, where: str) -> None:
+    """Warn when an angle goes beyond +-360 degrees: no head turns more than a full
+    turn, so the file is likely in another unit (e.g. hundredths of a degree) or
+    accumulates a tracker's drift. Angles within a turn (0..360 or -180..180,
+    with wraps) are read as rotations and are fine."""
+    a = np.asarray(angles, dtype=float).reshape(-1, 3)
+    if a.size == 0:
+        return
+    peak = np.nanmax(np.abs(a), axis=0)
+    bad = np.flatnonzero(peak > 360.0)
+    if bad.size:
+        names = ("pitch", "yaw", "roll")
+        k = int(bad[np.argmax(peak[bad])])
+        warnings.warn(
+            f"{where}: {names[k]} reaches {peak[k]:.0f} degrees, beyond +-360 degrees: "
+            "is the unit right? bayeshead expects degrees",
             BayesheadWarning,
             stacklevel=3,
         )
@@ -82,6 +116,19 @@ def resample_rotations(times, angles, *, rate: float = MOTION_RATE, where: str =
         row = int(np.flatnonzero(~np.all(np.isfinite(a), axis=1))[0]) + 1
         raise InputError(f"{where}: row {row}: angle is NaN or inf; expected finite degrees")
     n_out = int(np.floor((t[-1] - t[0]) * rate + 1e-9)) + 1
+    if n_out < 2:
+        raise InputError(
+            f"{where}: motion lasts {t[-1] - t[0]:.3g} s, less than one frame at {rate:g} Hz; "
+            "expected at least 2 frames after resampling"
+        )
+    step = float(np.median(np.diff(t)))
+    if step > 1.0:
+        warnings.warn(
+            f"{where}: frames are {step:.3g} s apart (median): are the time stamps in milliseconds? "
+            "bayeshead expects seconds",
+            BayesheadWarning,
+            stacklevel=2,
+        )
     grid = t[0] + np.arange(n_out) / rate
     grid[-1] = min(grid[-1], t[-1])
     rot = euler_to_rotation(a)

@@ -23,7 +23,13 @@ from pathlib import Path
 
 import numpy as np
 
-from bayeshead._errors import InputError
+from bayeshead._errors import BayesheadWarning, InputError
+
+CLIPPING_LEVEL = 0.999
+"""Samples at or above this magnitude (full scale 1.0) count as clipped."""
+CLIPPED_FRACTION = 0.001
+"""Warn when more than this fraction of the samples of a channel is clipped
+(clean speech normalised to full scale has a handful of such samples, far below 0.1 %)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -121,7 +127,21 @@ def _check_riff(path: Path) -> None:
                 return
             if chunk_size > available:
                 raise InputError(f"{path}: truncated WAV file (chunk {chunk_id!r} runs past the end)")
+            if chunk_id == b"fmt ":
+                _check_fmt(f.read(min(chunk_size, 16)), path)
             offset += 8 + chunk_size + (chunk_size & 1)  # chunks are word-aligned
+
+
+def _check_fmt(fmt: bytes, path: Path) -> None:
+    """The fields of a fmt chunk that the decoder divides by must be sensible."""
+    if len(fmt) < 16:
+        raise InputError(f"{path}: malformed WAV file (fmt chunk of {len(fmt)} bytes, expected at least 16)")
+    _tag, channels, rate, _byte_rate, block_align, bits = struct.unpack("<HHIIHH", fmt)
+    if channels < 1 or rate < 1 or block_align < 1 or bits < 1:
+        raise InputError(
+            f"{path}: malformed WAV header ({channels} channel(s), {rate} Hz, block align {block_align}, "
+            f"{bits} bits per sample); expected positive values"
+        )
 
 
 def _to_float(data: np.ndarray, path: Path) -> np.ndarray:
@@ -137,6 +157,18 @@ def _to_float(data: np.ndarray, path: Path) -> np.ndarray:
             raise InputError(f"{path}: float WAV contains NaN or inf samples")
         return out
     raise InputError(f"{path}: unsupported WAV sample type {data.dtype}")
+
+
+def _warn_if_clipped(samples: np.ndarray, path: Path) -> None:
+    clipped = (np.abs(samples) >= CLIPPING_LEVEL).mean(axis=0)
+    worst = float(np.max(clipped))
+    if worst > CLIPPED_FRACTION:
+        warnings.warn(
+            f"{path}: {100 * worst:.1f} % of the samples are at full scale: the audio is clipped, "
+            "so its energy and F0 may be distorted",
+            BayesheadWarning,
+            stacklevel=3,
+        )
 
 
 def load_audio(path, *, expected_sample_rate: int | None = None) -> Audio:
@@ -177,7 +209,8 @@ def load_audio(path, *, expected_sample_rate: int | None = None) -> Audio:
             # scipy warns for every non-audio chunk (LIST, cue, ...); those are harmless.
             warnings.simplefilter("ignore", wavfile.WavFileWarning)
             rate, data = wavfile.read(path, mmap=False)
-    except (ValueError, struct.error, EOFError, OSError) as exc:
+    except (ValueError, TypeError, struct.error, EOFError, OSError, ZeroDivisionError, IndexError) as exc:
+        # scipy's decoder trusts the header; whatever a corrupt one makes it raise is one line here
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InputError(f"{path}: cannot read WAV file: {reason}") from None
     if data.size == 0:
@@ -187,6 +220,7 @@ def load_audio(path, *, expected_sample_rate: int | None = None) -> Audio:
             f"{path}: sample rate is {int(rate)} Hz, expected {int(expected_sample_rate)} Hz"
         )
     samples = _to_float(data, path)
+    _warn_if_clipped(samples, path)
     n_channels = 1 if samples.ndim == 1 else samples.shape[1]
     if samples.ndim == 2:
         samples = samples.mean(axis=1)

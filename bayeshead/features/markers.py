@@ -336,7 +336,9 @@ def read_marker_csv(path) -> MarkerTrack:
                     continue
                 rows.append(cells)
                 lines.append(reader.line_num)
-        except (csv.Error, UnicodeDecodeError) as exc:
+        except UnicodeDecodeError as exc:
+            raise InputError(f"{path}: not UTF-8 text (byte {exc.start}); expected a marker CSV") from None
+        except csv.Error as exc:
             raise InputError(f"{path}: not a readable CSV file near line {reader.line_num} ({exc})") from None
     if header is None:
         raise InputError(f"{path}: empty marker file; expected a header 'time,<name>_x,<name>_y,<name>_z,...'")

@@ -66,9 +66,19 @@ def write_model_dir(folder: Path, meta: dict, arrays: dict) -> str:
     }
     buf = io.BytesIO()
     np.savez(buf, **arrays)
-    (folder / "arrays.npz").write_bytes(buf.getvalue())
-    (folder / "model.json").write_text(json.dumps(full, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    _write(folder / "arrays.npz", buf.getbuffer())
+    _write(folder / "model.json", (json.dumps(full, indent=2, allow_nan=False) + "\n").encode("utf-8"))
     return model_id
+
+
+def _write(path: Path, data) -> None:
+    try:
+        with open(path, "wb") as fh:
+            fh.write(data)
+    except OSError as exc:  # a failed write() (full disk) does not say which file
+        if exc.filename is None:
+            raise OSError(exc.errno, exc.strerror or str(exc), str(path)) from exc
+        raise
 
 
 def read_model_dir(path) -> tuple[dict, dict[str, np.ndarray]]:
@@ -88,7 +98,7 @@ def read_model_dir(path) -> tuple[dict, dict[str, np.ndarray]]:
     if not isinstance(meta, dict) or meta.get("bayeshead_file") != _KIND:
         raise FileFormatError(f"{meta_path}: not a bayeshead model file")
     version = meta.get("format_version")
-    if version != MODEL_FORMAT_VERSION:
+    if type(version) is not int or version != MODEL_FORMAT_VERSION:  # JSON true == 1 in Python
         raise FileFormatError(
             f"{meta_path}: model format version {version!r}; this bayeshead reads version {MODEL_FORMAT_VERSION}"
             " (refit the model with this version)"
@@ -97,8 +107,9 @@ def read_model_dir(path) -> tuple[dict, dict[str, np.ndarray]]:
         with np.load(arr_path, allow_pickle=False) as z:
             arrays = {name: z[name] for name in z.files}
     except ValueError as exc:
-        # numpy refuses object arrays without allow_pickle: a crafted file
-        raise FileFormatError(f"{arr_path}: contains non-numeric (pickled) data; refusing to load ({exc})") from None
+        if "pickle" in str(exc):  # numpy refuses object arrays without allow_pickle: a crafted file
+            raise FileFormatError(f"{arr_path}: contains non-numeric (pickled) data; refusing to load") from None
+        raise FileFormatError(f"{arr_path}: not a readable npz archive ({exc})") from None
     except (OSError, zipfile.BadZipFile, EOFError, KeyError) as exc:
         raise FileFormatError(f"{arr_path}: not a readable npz archive ({type(exc).__name__}: {exc})") from None
     for name, a in arrays.items():
