@@ -101,6 +101,7 @@ from pathlib import Path
 import numpy as np
 
 from bayeshead._errors import BayesheadWarning, FileFormatError, InputError
+from bayeshead._parallel import check_n_jobs
 from bayeshead._random import as_generator
 from bayeshead.bayes.simulator import (
     MIN_REPLICATES,
@@ -860,6 +861,7 @@ def calibrate(
             f"{MIN_REPLICATES} replicates (a non-singular covariance with an unbiased inverse: R >= d + 3)"
         )
     _check_run(n_walkers, n_steps, n_burn, thin, prior.ndim)
+    n_jobs = check_n_jobs(n_jobs)
     if pool is not None and n_jobs is not None:
         raise InputError("pool, n_jobs: pass one of them, not both")
     if pool is not None and not callable(getattr(pool, "map", None)):

@@ -64,7 +64,6 @@ Two evaluations of the same simulator:
 """
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import numbers
 
@@ -72,6 +71,7 @@ import numpy as np
 from numpy.polynomial import chebyshev
 
 from bayeshead._errors import InputError
+from bayeshead._parallel import single_thread_blas  # noqa: F401 - re-exported (calibration, tests)
 from bayeshead._random import as_generator
 from bayeshead.analysis.statistics import mean_range, motion_coefficient, velocity_stats
 from bayeshead.data.corpus import MOTION_RATE
@@ -428,20 +428,6 @@ class StatisticsSimulator:
         vmean = np.einsum("nrj,nj->nr", np.einsum("nrjk,nk->nrj", vel, ts), tp) * norm[:, None]
         vstd = np.sqrt(np.maximum(m2 - vmean * vmean, 0.0))
         return np.concatenate([psi, rng, vmean[..., None], vstd[..., None]], axis=-1)
-
-
-@contextlib.contextmanager
-def single_thread_blas():
-    """Run with one BLAS thread (threadpoolctl): the surrogate's products are small
-    (n_theta x 2880), and OpenBLAS threads then only add contention (on a busy two-core
-    machine 17 ms instead of 0.1 ms for one product of 32 thetas)."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - scikit-learn brings threadpoolctl
-        yield
-        return
-    with threadpool_limits(limits=1, user_api="blas"):
-        yield
 
 
 def _check_count(value, name: str, minimum: int) -> int:

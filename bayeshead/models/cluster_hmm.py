@@ -58,6 +58,13 @@ sufficient statistics, so that pomegranate's Cholesky never sees a singular
 matrix). Training stops when the total log-likelihood of a model's segments
 improves by less than ``tol`` per frame, or after ``max_iter`` M-steps.
 
+Parallel fitting: the models are independent, so ``fit(..., n_jobs=N)``
+splits them into N batches of similar size (by frames) and trains each
+batch, with the batched E-step above, in a joblib worker. A model's result
+does not depend on its batch and the fit draws no random numbers, so the
+fitted set is bit-identical for every ``n_jobs`` and joblib backend. Each
+worker runs torch and BLAS on one thread (the serial fit does too).
+
 Sparse data: a cluster with fewer than ``min_segments`` usable segments or
 ``min_frames`` frames for an emotion uses the *pooled* model of that cluster,
 trained on its segments of all emotions. If the pooled data are sparse too
@@ -78,6 +85,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from bayeshead._errors import BayesheadError, FileFormatError, InputError
+from bayeshead._parallel import OneThread, check_n_jobs, n_workers, single_thread_blas
 from bayeshead.data.emotions import EMOTIONS, normalize_emotion
 from bayeshead.models.vq import LBGQuantizer
 
@@ -387,23 +395,44 @@ def _broad_params(segments, *, n_states, n_mixtures, covariance_type, reg_covar)
 # pomegranate takes seconds, and only fitting needs it)
 
 
-@contextlib.contextmanager
-def _torch_single_thread():
-    """Run torch on one thread, then restore the caller's setting.
-
-    pomegranate's tensors here are tiny (6 x 6 covariances, a few thousand
-    frames): intra-op threads cannot speed them up, and on a busy machine
-    their synchronisation made each call several times slower (measured:
-    a 6 x 6 Cholesky 6 us on one thread, 60 us on two).
-    """
+def _limit_torch():
+    import pomegranate.hmm  # noqa: F401 - before set_num_threads, see _torch_single_thread
     import torch
 
     previous = torch.get_num_threads()
     torch.set_num_threads(1)
-    try:
+    return previous
+
+
+def _restore_torch(previous):
+    import torch
+
+    torch.set_num_threads(previous)
+
+
+_torch_one_thread = OneThread(_limit_torch, _restore_torch)
+
+
+@contextlib.contextmanager
+def _torch_single_thread():
+    """Run torch and BLAS on one thread, then restore the caller's settings.
+
+    pomegranate's tensors here are tiny (6 x 6 covariances, a few thousand
+    frames): intra-op threads cannot speed them up, and on a busy machine
+    their synchronisation made each call several times slower (measured:
+    a 6 x 6 Cholesky 6 us on one thread, 60 us on two). The E-step's BLAS
+    products (frames x 27 by 27 x S M) are as small, so BLAS gets one thread
+    too (the fit is the same bit for bit either way). One thread also makes
+    torch's float32 reductions, hence the fit, independent of the machine.
+
+    pomegranate is imported first: its import (apricot's numba kernels
+    start numba's OpenMP layer, which shares torch's libgomp) sets the
+    OpenMP thread count back to all cores, so a later first import silently
+    undid the setting. Measured on the shipped corpus on a loaded two-core
+    machine: 40-66 s instead of 6-10 s for the HMMs, 3-6 ms per Cholesky.
+    """
+    with _torch_one_thread(), single_thread_blas():
         yield
-    finally:
-        torch.set_num_threads(previous)
 
 
 def _to_pomegranate(p: _HMMParams, covariance_type: str):
@@ -498,6 +527,9 @@ class _FitResult:
     log_likelihood: float
     n_iter: int
     converged: bool
+    # why EM stopped early, if it did; ClusterHMMSet.fit turns these into warnings in the
+    # caller's process (warnings raised in a joblib worker would never reach the caller)
+    warnings: tuple[str, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -564,7 +596,15 @@ def _baum_welch(datasets, inits, names, *, covariance_type, max_iter, tol, reg_c
     initial parameters, ``names[i]`` a label for messages. A model stops when
     its log-likelihood improves by less than ``tol`` per frame (converged) or
     after ``max_iter`` M-steps; its final parameters are those of its last
-    E-step, whose log-likelihood is reported.
+    E-step, whose log-likelihood is reported. A model whose EM fails (a
+    zero-likelihood segment, a collapsed component) keeps its last finite
+    parameters, with the reason in its result's ``warnings``.
+
+    A model's result does not depend on which other models share the batch:
+    every operation of the E-step is row-wise, and each model's expected
+    counts are summed over its own frames in the same order whatever else is
+    packed beside them (``test_batched_fit_equals_separate_fits``). This is
+    what lets :meth:`ClusterHMMSet.fit` split the models between workers.
     """
     import torch
 
@@ -580,12 +620,8 @@ def _baum_welch(datasets, inits, names, *, covariance_type, max_iter, tol, reg_c
     lay = _layout(np.arange(len(datasets)), X, lengths)
 
     def stop(m, it, why):
-        warnings.warn(
-            f"HMM {names[m]}: Baum-Welch stopped after {it} iterations at the last finite parameters ({why})",
-            UserWarning,
-            stacklevel=5,  # stop < _baum_welch < _train < fit < caller
-        )
-        results[m] = _FitResult(last_good[m], float(previous[m]), it, False)
+        message = f"HMM {names[m]}: Baum-Welch stopped after {it} iterations at the last finite parameters ({why})"
+        results[m] = _FitResult(last_good[m], float(previous[m]), it, False, (message,))
 
     for it in range(max_iter + 1):
         stats = _e_step(lay, X, params)
@@ -637,6 +673,26 @@ def _check_real(value, name: str, *, positive: bool = False) -> float:
         kind = "> 0" if positive else ">= 0"
         raise InputError(f"{name}: expected a finite number {kind}, got {value!r}")
     return float(value)
+
+
+def _balance(costs: Sequence[float], n_batches: int) -> list[list[int]]:
+    """Indices split into ``n_batches`` non-empty batches of similar total cost (largest first, to the lightest)."""
+    loads = [0.0] * n_batches
+    batches: list[list[int]] = [[] for _ in range(n_batches)]
+    for i in sorted(range(len(costs)), key=lambda j: -costs[j]):
+        b = min(range(n_batches), key=lambda j: loads[j])
+        batches[b].append(i)
+        loads[b] += costs[i]
+    return [sorted(b) for b in batches if b]
+
+
+_SETTINGS = ("n_states", "n_mixtures", "covariance_type", "max_iter", "tol", "init_iter", "reg_covar",
+             "min_segments", "min_frames")
+
+
+def _train_batch(settings: dict, datasets: list, names: list[str]) -> list[_FitResult]:
+    """One worker's share of :meth:`ClusterHMMSet.fit` (module level, so joblib can send it)."""
+    return ClusterHMMSet(**settings)._train(datasets, names)
 
 
 class ClusterHMMSet:
@@ -787,7 +843,7 @@ class ClusterHMMSet:
             raise InputError("segments: every list is empty; there is nothing to train on")
         return parsed, int(n_features)
 
-    def fit(self, segments: Mapping, *, n_clusters: int) -> ClusterHMMSet:
+    def fit(self, segments: Mapping, *, n_clusters: int, n_jobs: int | None = None) -> ClusterHMMSet:
         """Train every (emotion, cluster) HMM.
 
         Parameters
@@ -800,12 +856,28 @@ class ClusterHMMSet:
         n_clusters : int
             K, the codebook size (clusters without any segment get the broad
             model).
+        n_jobs : int or None
+            joblib workers for the independent models (joblib's convention:
+            None is 1 unless set by ``joblib.parallel_config``, which also
+            chooses the backend; -1 is all cores). The models are split into
+            one batch per worker, balanced by frames, each trained with the
+            batched E-step. The result is bit-identical for every ``n_jobs``
+            and backend: a model's result does not depend on the other models
+            in its batch, and nothing in the fit is random.
 
         Returns
         -------
         self
+
+        Warns
+        -----
+        UserWarning
+            For each model whose EM stopped early at its last finite
+            parameters (emitted here, in the caller's process, in model order,
+            whatever ``n_jobs`` is).
         """
         self._check_settings()
+        n_jobs = check_n_jobs(n_jobs)
         k_total = _check_int(n_clusters, "n_clusters", 1)
         parsed, d = self._parse(segments, k_total)
         s, m = int(self.n_states), int(self.n_mixtures)
@@ -826,7 +898,10 @@ class ClusterHMMSet:
             raise InputError(f"segments: no segment has at least n_states = {s} frames; nothing to train on")
 
         fallback, jobs = self._plan(usable, emotions, k_total, min_frames)
-        fits = self._train([data for _, data, _ in jobs], [name for name, _, _ in jobs])
+        fits = self._train_in_batches([data for _, data, _ in jobs], [name for name, _, _ in jobs], n_jobs)
+        for fit in fits:
+            for message in fit.warnings:
+                warnings.warn(message, UserWarning, stacklevel=2)
         broad = _broad_params(
             all_usable, n_states=s, n_mixtures=m, covariance_type=self.covariance_type, reg_covar=float(self.reg_covar)
         )
@@ -891,6 +966,24 @@ class ClusterHMMSet:
                 jobs.append((f"(pooled over emotions, cluster={k})", pooled, served))
         return fallback, jobs
 
+    def _train_in_batches(self, datasets: list, names: list[str], n_jobs: int | None) -> list[_FitResult]:
+        """:meth:`_train` on the models split into one batch per joblib worker (results in model order)."""
+        n_batches = min(n_workers(n_jobs), len(datasets))
+        if n_batches <= 1:
+            return self._train(datasets, names)
+        from joblib import Parallel, delayed
+
+        batches = _balance([sum(a.shape[0] for a in data) for data in datasets], n_batches)
+        settings = {name: getattr(self, name) for name in _SETTINGS}
+        parts = Parallel(n_jobs=n_jobs)(
+            delayed(_train_batch)(settings, [datasets[i] for i in b], [names[i] for i in b]) for b in batches
+        )
+        fits: list[_FitResult | None] = [None] * len(datasets)
+        for batch, part in zip(batches, parts):
+            for i, fit in zip(batch, part):
+                fits[i] = fit
+        return fits  # type: ignore[return-value]
+
     def _train(self, datasets: list, names: list[str]) -> list[_FitResult]:
         """Time split, single-Gaussian Baum-Welch, mix up, Baum-Welch (all models batched)."""
         if not datasets:
@@ -912,7 +1005,10 @@ class ClusterHMMSet:
                 for data, f in zip(datasets, first)
             ]
             fits = _baum_welch(datasets, mixed, names, max_iter=int(self.max_iter), **em)
-        return [dataclasses.replace(f, n_iter=f.n_iter + g.n_iter) for f, g in zip(fits, first)]
+        return [
+            dataclasses.replace(f, n_iter=f.n_iter + g.n_iter, warnings=g.warnings + f.warnings)
+            for f, g in zip(fits, first)
+        ]
 
     def _set_learned(self, **learned) -> None:
         self.emotions_ = tuple(learned.pop("emotions"))
