@@ -68,6 +68,20 @@ def test_model_from_another_version_is_refused(fitted, tmp_path):
         HeadMotionSynthesizer.load(tmp_path / "m")
 
 
+@pytest.mark.parametrize("key, value, match", [
+    ("n_states", "x", "settings.n_states is 'x'"),
+    ("n_states", 3, "settings.n_states is 3, the HMM arrays have 2"),
+    ("alpha", -1.0, "settings.alpha"),
+    ("grammar_scale", "big", "settings.grammar_scale"),
+])
+def test_hand_edited_settings_are_refused_on_load(fitted, key, value, match):
+    meta, arrays = fitted.to_arrays()
+    meta = json.loads(json.dumps(meta))
+    meta["settings"][key] = value
+    with pytest.raises(FileFormatError, match=match):
+        HeadMotionSynthesizer.from_arrays(meta, arrays)
+
+
 def test_bad_inputs(fitted, corpus, tmp_path):
     u = corpus[0]
     fewer = HeadMotionSynthesizer.from_arrays(*fitted.to_arrays())

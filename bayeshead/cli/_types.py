@@ -66,3 +66,11 @@ def unit_interval_open_right(text: str) -> float:
     if not 0 <= value < 1:
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text}")
     return value
+
+
+def n_jobs(text: str) -> int:
+    """--n-jobs: joblib's count of workers (1 serial, -1 all cores, -2 all but one, ...)."""
+    value = _number(text, int) if text.strip().lstrip("+-").isdigit() else 0
+    if value == 0:
+        raise argparse.ArgumentTypeError(f"expected a non-zero integer (1: serial, -1: all cores), got {text!r}")
+    return value

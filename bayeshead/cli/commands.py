@@ -1,6 +1,7 @@
 """Sub-commands of the ``bayeshead`` CLI. Heavy imports happen inside each command."""
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -21,11 +22,57 @@ def _write_json(path, obj, *, force: bool) -> None:
 
 
 def _check_new(path, force: bool) -> None:
-    """Refuse to overwrite an existing output before any work is done."""
+    """Refuse, before any work is done, an output file that exists (without --force) or cannot be written."""
+    from bayeshead._io import check_output_file
+
+    if path is not None:
+        check_output_file(path, force=force)
+
+
+def _check_new_dir(path, force: bool) -> None:
+    """The same for an output folder: a file, a non-empty folder without --force, or an unwritable place."""
+    from bayeshead._io import check_output_dir
+
+    check_output_dir(path, force=force)
+
+
+def _check_plot(path, force: bool) -> None:
+    """An output figure: writable, and of a format matplotlib can write."""
     from bayeshead._errors import InputError
 
-    if path is not None and Path(path).exists() and not force:
-        raise InputError(f"{path}: output exists; use --force to overwrite")
+    if path is None:
+        return
+    _check_new(path, force)
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    formats = FigureCanvasBase.get_supported_filetypes()
+    fmt = Path(path).suffix.lstrip(".").lower()
+    if fmt not in formats:
+        raise InputError(f"{path}: unknown image format {fmt!r}; expected one of {', '.join(sorted(formats))}")
+
+
+@contextlib.contextmanager
+def _naming(path, what: str = "corpus", options: dict | None = None):
+    """Library errors say ``corpus: ...`` or ``n_clusters: ...``; the user should see
+    which file, and the option by its command-line name."""
+    from bayeshead._errors import InputError
+
+    try:
+        yield
+    except InputError as exc:
+        msg = str(exc)
+        if msg.startswith(f"{what}:"):
+            raise InputError(f"{path}:{msg[len(what) + 1:]}") from exc
+        for name, option in (options or {}).items():
+            if msg.startswith(f"{name}:"):
+                raise InputError(f"{option}:{msg[len(name) + 1:]} (corpus {path})") from exc
+        raise
+
+
+def _emotion_option(value, option: str) -> str:
+    from bayeshead.data.emotions import normalize_emotion
+
+    return normalize_emotion(value, where=option)
 
 
 # ----------------------------------------------------------------------------
@@ -47,7 +94,6 @@ def cmd_corpus_synth(args) -> int:
     if args.wav_dir is not None:
         from bayeshead.synthetic.audio import write_corpus_wavs
 
-        args.wav_dir.mkdir(parents=True, exist_ok=True)
         corpus = write_corpus_wavs(result, args.wav_dir, force=args.force, rng=args.seed)
     else:
         corpus = result
@@ -61,6 +107,12 @@ def cmd_corpus_import(args) -> int:
     from bayeshead.data.manifest import import_corpus
 
     _check_new(args.output, args.force)
+    if args.pitch_floor is not None and args.pitch_ceiling is not None and args.pitch_ceiling <= args.pitch_floor:
+        from bayeshead._errors import InputError
+
+        raise InputError(
+            f"--pitch-ceiling ({args.pitch_ceiling:g} Hz) must be above --pitch-floor ({args.pitch_floor:g} Hz)"
+        )
     corpus = import_corpus(
         args.manifest,
         bvh_joint=args.bvh_joint,
@@ -105,9 +157,10 @@ def cmd_analyze(args) -> int:
     from bayeshead.data.corpus import load_corpus
 
     _check_new(args.json, args.force)
-    _check_new(args.plot, args.force)
+    _check_plot(args.plot, args.force)
     corpus = load_corpus(args.corpus)
-    table = table_one(corpus)
+    with _naming(args.corpus):
+        table = table_one(corpus)
     print(table.format())
     if args.json:
         _write_json(args.json, table.to_json_dict(), force=args.force)
@@ -131,9 +184,13 @@ def cmd_fit(args) -> int:
 
     from bayeshead._errors import InputError
 
-    if args.output.exists() and not args.force and (not args.output.is_dir() or any(args.output.iterdir())):
-        raise InputError(f"{args.output}: output exists; use --force to overwrite")
+    _check_new_dir(args.output, args.force)
     corpus = load_corpus(args.corpus)
+    if args.test_fraction > 0 and len(corpus.sentences) < 2:
+        raise InputError(
+            f"{args.corpus}: cannot hold sentences out: need at least 2 distinct sentences, got "
+            f"{len(corpus.sentences)} (use --test-fraction 0 to train on everything)"
+        )
     if args.test_fraction > 0:
         train, test = corpus.split(test_fraction=args.test_fraction, rng=args.seed)
         _say(f"split by sentence (seed {args.seed}): {len(train)} training, {len(test)} held-out utterances")
@@ -147,7 +204,10 @@ def cmd_fit(args) -> int:
         covariance_type=args.covariance,
         alpha=args.alpha,
         rng=args.seed,
-    ).fit(train, progress=lambda m: _say(f"[fit] {m}"))
+    )
+    options = {"n_clusters": "--clusters", "n_states": "--states", "n_mixtures": "--mixtures", "alpha": "--alpha"}
+    with _naming(args.corpus, options=options):
+        model.fit(train, progress=lambda m: _say(f"[fit] {m}"), n_jobs=args.n_jobs)
     model.save(args.output, force=args.force)
     _say(f"[fit] done in {time.perf_counter() - t0:.1f} s; wrote {args.output}/")
     print(model_summary(model))
@@ -155,9 +215,15 @@ def cmd_fit(args) -> int:
 
 
 def _load_model(path):
+    from bayeshead._errors import FileFormatError
     from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
 
-    return HeadMotionSynthesizer.load(path)
+    try:
+        return HeadMotionSynthesizer.load(path)
+    except FileFormatError as exc:
+        if str(path) in str(exc):
+            raise
+        raise FileFormatError(f"{path}: {exc}") from exc  # e.g. "model: codebook shapes ..."
 
 
 def cmd_synth(args) -> int:
@@ -165,11 +231,16 @@ def cmd_synth(args) -> int:
     from bayeshead._io import atomic_dir
     from bayeshead.synthesis.export import write_takes
 
+    _check_new_dir(args.output, args.force)
+    if args.emotion is not None:
+        args.emotion = _emotion_option(args.emotion, "--emotion")
+    if args.all or args.n_jobs is not None:
+        return _synth_all(args)
+    if args.wav is not None and args.emotion is None:
+        raise InputError("--emotion is required with --wav")
     model = _load_model(args.model)
     original, speaker = None, None
     if args.wav is not None:
-        if args.emotion is None:
-            raise InputError("--emotion is required with --wav")
         from bayeshead.features.audio import load_audio
         from bayeshead.features.derivatives import n_prosody_frames
         from bayeshead.features.prosody import extract_prosody
@@ -191,17 +262,7 @@ def cmd_synth(args) -> int:
             raise InputError(f"{args.corpus}: utterance {u.utterance_id} has no prosody")
         prosody, n_frames, speaker = u.prosody, u.motion.shape[0], u.speaker
         emotion, original, source = args.emotion or u.emotion, u.motion, f"{args.corpus}:{u.utterance_id}"
-    mode = args.mode or ("map" if args.takes == 1 else "posterior")
-    transitions = None
-    if args.transition_uncertainty:
-        if mode != "posterior":
-            raise InputError("--transition-uncertainty needs --mode posterior")
-        from bayeshead.bayes.transitions import TransitionPosterior
-
-        transitions = TransitionPosterior.from_model(model)
-    calibration = None
-    if not args.uncalibrated and args.alpha is None:
-        calibration = load_model_calibration(args.model, model)
+    mode, transitions, calibration = _sampling_sources(args, model)
     takes = model.sample(
         prosody, emotion, args.takes, rng=args.seed, mode=mode, speaker=speaker, n_frames=n_frames,
         temperature=args.temperature, alpha=args.alpha, transitions=transitions, calibration=calibration,
@@ -230,15 +291,82 @@ def cmd_synth(args) -> int:
     return 0
 
 
+def _sampling_sources(args, model):
+    """synth's mode, and the transition and calibration posteriors its options ask for."""
+    from bayeshead._errors import InputError
+
+    mode = args.mode or ("map" if args.takes == 1 else "posterior")
+    transitions = None
+    if args.transition_uncertainty:
+        if mode != "posterior":
+            raise InputError("--transition-uncertainty needs --mode posterior")
+        from bayeshead.bayes.transitions import TransitionPosterior
+
+        transitions = TransitionPosterior.from_model(model)
+    calibration = None
+    if not args.uncalibrated and args.alpha is None:
+        calibration = load_model_calibration(args.model, model)
+    return mode, transitions, calibration
+
+
+def _synth_all(args) -> int:
+    """synth --all: every utterance of --corpus, one subfolder each (bayeshead.synthesis.batch)."""
+    from bayeshead._errors import InputError
+    from bayeshead._io import atomic_dir
+    from bayeshead.data.corpus import load_corpus
+    from bayeshead.synthesis.batch import sample_batch
+    from bayeshead.synthesis.export import write_takes
+
+    if not args.all:
+        raise InputError("--n-jobs works with --all (one utterance runs in one process)")
+    if args.corpus is None:
+        raise InputError("--all needs --corpus")
+    if args.utterance is not None:
+        raise InputError("--all and --utterance exclude each other")
+    if args.preview:
+        raise InputError("--preview renders one utterance; it cannot be combined with --all")
+    model = _load_model(args.model)
+    corpus = load_corpus(args.corpus)
+    missing = [u.utterance_id for u in corpus if not u.has_prosody]
+    if missing:
+        raise InputError(f"{args.corpus}: {len(missing)} utterance(s) have no prosody (first: {missing[0]})")
+    for u in corpus:
+        if Path(u.utterance_id).name != u.utterance_id or u.utterance_id in (".", ".."):
+            raise InputError(f"{args.corpus}: utterance id {u.utterance_id!r} cannot be used as a folder name")
+    mode, transitions, calibration = _sampling_sources(args, model)
+    emotions = [args.emotion or u.emotion for u in corpus]
+    results = sample_batch(
+        model, [u.prosody for u in corpus], emotions, args.takes, mode=mode,
+        speakers=[u.speaker for u in corpus], n_frames=[u.motion.shape[0] for u in corpus],
+        temperature=args.temperature, transitions=transitions, calibration=calibration, alpha=args.alpha,
+        rng=args.seed, n_jobs=args.n_jobs, progress=sys.stderr.isatty(),
+    )
+    with atomic_dir(args.output, force=args.force) as tmp:
+        for u, takes in zip(corpus, results):
+            write_takes(tmp / u.utterance_id, takes.angles)
+            if not args.no_plot:
+                from bayeshead.evaluation.plots import plot_takes
+
+                plot_takes(takes, tmp / u.utterance_id / "takes.png", original=u.motion)
+        index = [{"index": i, "utterance_id": u.utterance_id, "emotion": e} for i, (u, e) in enumerate(zip(corpus, emotions))]
+        batch = {"corpus": str(args.corpus), "model_id": model.model_id_, "seed": args.seed, "mode": mode,
+                 "takes": args.takes, "calibrated": calibration is not None, "utterances": index}
+        _write_json(tmp / "batch.json", batch, force=True)
+    _say(f"synthesized {args.takes} take(s) for each of {len(corpus)} utterances of {args.corpus} (mode {mode}, seed {args.seed})")
+    _say(f"wrote {args.output}/<utterance>/take_0..{args.takes - 1} (.csv, .bvh){'' if args.no_plot else ', takes.png'}, batch.json")
+    return 0
+
+
 def cmd_evaluate(args) -> int:
     from bayeshead.data.corpus import load_corpus
     from bayeshead.evaluation.evaluate import evaluate
 
     _check_new(args.json, args.force)
-    _check_new(args.plot, args.force)
+    _check_plot(args.plot, args.force)
     model = _load_model(args.model)
     corpus = load_corpus(args.corpus)
-    ev = evaluate(model, corpus, alpha=args.alpha, rng=args.seed, held_out_only=not args.all)
+    with _naming(args.corpus):
+        ev = evaluate(model, corpus, alpha=args.alpha, rng=args.seed, held_out_only=not args.all)
     print(ev.format())
     if args.json:
         _write_json(args.json, ev.to_json_dict(), force=args.force)
@@ -261,32 +389,36 @@ def cmd_calibrate(args) -> int:
     from bayeshead.data.corpus import load_corpus
 
     _check_new(args.json, args.force)
+    if args.emotions is not None:
+        args.emotions = [_emotion_option(e, "--emotions") for e in args.emotions]
     model = _load_model(args.model)
     target = args.model / CALIBRATION_FILE
     if target.exists() and not args.force:
         from bayeshead._errors import InputError
 
         raise InputError(f"{target}: the model already has a calibration; use --force to replace it")
+    _check_new(target, True)  # the model folder must be writable before emcee runs
     corpus = load_corpus(args.corpus)
+    train_ids = set(model.train_ids_)
+    if not any(u.utterance_id in train_ids for u in corpus):
+        from bayeshead._errors import InputError
+
+        raise InputError(
+            f"{args.corpus}: holds none of the model's training sentences; "
+            "calibrate against the corpus the model was fitted on"
+        )
     _say(f"[calibrate] emcee: {args.walkers} walkers x {args.steps} steps, {args.replicates} replicates per theta")
-    cal = calibrate(
-        model, corpus, emotions=args.emotions, n_walkers=args.walkers, n_steps=args.steps,
-        n_replicates=args.replicates, rng=args.seed, progress=sys.stderr.isatty(), exact=args.exact,
-    )
+    with _naming(args.corpus):
+        cal = calibrate(
+            model, corpus, emotions=args.emotions, n_walkers=args.walkers, n_steps=args.steps,
+            n_replicates=args.replicates, rng=args.seed, progress=sys.stderr.isatty(), exact=args.exact,
+            n_jobs=args.n_jobs,
+        )
     print(cal.format())
     cal.to_netcdf(target, model_id=model.model_id_)
     _say(f"[calibrate] stored the posterior in {target}")
     if args.json:
-        keys = ("mean", "q05", "q95", "r_hat", "ess_bulk", "ess_tail", "autocorr_time")
-        out = {
-            "emotions": {
-                e: {p: {k: r[k] for k in keys} for p, r in row.items()} for e, row in cal.summary().items()
-            },
-            "seconds": cal.seconds,
-            "seconds_per_likelihood": cal.seconds_per_likelihood,
-            "warnings": list(cal.warnings),
-        }
-        _write_json(args.json, out, force=args.force)
+        _write_json(args.json, cal.to_json_dict(), force=args.force)
         _say(f"wrote {args.json}")
     return 0
 
@@ -345,6 +477,7 @@ def cmd_check(args) -> int:
 def cmd_demo(args) -> int:
     from bayeshead.demo import run_demo
 
+    _check_new_dir(args.output, args.force)
     run_demo(args.output, corpus_path=args.corpus, seed=args.seed, force=args.force)
     return 0
 
@@ -411,6 +544,7 @@ def register(sub) -> None:
         help="fraction of sentences held out for evaluate (default 0.25; 0 trains on everything)",
     )
     p.add_argument("--seed", type=T.seed, default=0, help="seed of the train/test split (default 0)")
+    p.add_argument("--n-jobs", type=T.n_jobs, default=None, metavar="N", help="parallel workers for the HMMs (-1: all cores; the model does not depend on it)")
     p.add_argument("--force", action="store_true", help="replace an existing model folder")
     p.set_defaults(func=cmd_fit)
 
@@ -420,6 +554,10 @@ def register(sub) -> None:
     src.add_argument("--wav", type=Path, help="speech WAV file")
     src.add_argument("--corpus", type=Path, help="corpus file (with --utterance)")
     p.add_argument("--utterance", help="utterance id in --corpus")
+    p.add_argument(
+        "--all", action="store_true",
+        help="every utterance of --corpus, one subfolder per utterance id (sentence i uses seed child i)",
+    )
     p.add_argument("--emotion", help="emotion of the head motion (default with --corpus: the utterance's)")
     p.add_argument("--alpha", type=T.nonneg_float, default=None, help="noise attenuation (default: the model's)")
     p.add_argument("--takes", type=T.bounded_int(1, 100000), default=1, metavar="N", help="number of takes (default 1)")
@@ -440,6 +578,7 @@ def register(sub) -> None:
     )
     p.add_argument("--no-plot", action="store_true", help="do not write takes.png / synthesis.png")
     p.add_argument("--preview", action="store_true", help="also render take 0 as an animated head (take_0.gif) and a strip")
+    p.add_argument("--n-jobs", type=T.n_jobs, default=None, metavar="N", help="parallel workers with --all (-1: all cores; the output does not depend on it)")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.set_defaults(func=cmd_synth)
 
@@ -464,6 +603,7 @@ def register(sub) -> None:
     p.add_argument("--exact", action="store_true", help="run the full SQUAD pipeline in the likelihood (slower)")
     p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
     p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the posterior summary as JSON")
+    p.add_argument("--n-jobs", type=T.n_jobs, default=None, metavar="N", help="emotions in parallel (-1: all cores; the posterior does not depend on it)")
     p.add_argument("--force", action="store_true", help="replace an existing calibration / JSON file")
     p.set_defaults(func=cmd_calibrate)
 

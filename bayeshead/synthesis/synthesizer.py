@@ -33,6 +33,7 @@ from bayeshead.data.corpus import MOTION_RATE, PROSODY_FEATURES, PROSODY_RATE, C
 from bayeshead.data.emotions import EMOTIONS, normalize_emotion
 from bayeshead.features.normalize import ProsodyStats, normalize, prosody_stats
 from bayeshead.models.bigram import BigramModel
+from bayeshead._parallel import check_n_jobs
 from bayeshead.models.cluster_hmm import ClusterHMMSet
 from bayeshead.models.composite import CompositeHMM, upsample_path
 from bayeshead.models.segments import group_label_sequences, group_segments, labels_to_prosody_rate, segment_labels
@@ -150,7 +151,7 @@ class HeadMotionSynthesizer:
         self.rng = rng
 
     # ------------------------------------------------------------------ fit
-    def fit(self, corpus: Corpus, *, progress=None) -> "HeadMotionSynthesizer":
+    def fit(self, corpus: Corpus, *, progress=None, n_jobs: int | None = None) -> "HeadMotionSynthesizer":
         """Learn codebook, HMMs and bigram from ``corpus`` (every utterance needs prosody).
 
         Parameters
@@ -158,9 +159,17 @@ class HeadMotionSynthesizer:
         corpus : Corpus
         progress : callable(str) or None
             Called with a short message at each stage (the CLI prints them).
+        n_jobs : int or None
+            joblib workers for the per-(emotion, cluster) HMMs, the bulk of
+            the fit (joblib's convention: None is 1 unless set by
+            ``joblib.parallel_config``; -1 is all cores). How the fit runs,
+            not what it learns: the model is bit-identical for every value
+            (see :meth:`ClusterHMMSet.fit`), so, like ``progress``, it is an
+            argument of ``fit`` and is not stored with the model.
         """
         say = progress or (lambda msg: None)
         _check_alpha(self.alpha)
+        n_jobs = check_n_jobs(n_jobs)
         if len(corpus) == 0:
             raise InputError("corpus: no utterances to fit on")
         missing = [u.utterance_id for u in corpus if not u.has_prosody]
@@ -185,7 +194,8 @@ class HeadMotionSynthesizer:
             emos.append(u.emotion)
         groups = group_segments(prosody, segs, emos)
         n_seg = sum(len(s) for s in segs)
-        say(f"HMMs: {len(corpus.emotions)} emotions x {self.n_clusters} clusters on {n_seg} segments (Baum-Welch)")
+        how = "Baum-Welch" if n_jobs in (None, 1) else f"Baum-Welch, n_jobs={n_jobs}"
+        say(f"HMMs: {len(corpus.emotions)} emotions x {self.n_clusters} clusters on {n_seg} segments ({how})")
         self.hmms_ = ClusterHMMSet(
             self.n_states,
             self.n_mixtures,
@@ -194,7 +204,7 @@ class HeadMotionSynthesizer:
             tol=self.tol,
             min_segments=self.min_segments,
             rng=self.rng,
-        ).fit(groups, n_clusters=self.n_clusters)
+        ).fit(groups, n_clusters=self.n_clusters, n_jobs=n_jobs)
         say("bigram: cluster transitions per emotion")
         self.bigram_ = BigramModel(self.pseudo_count).fit(group_label_sequences(segs, emos), n_clusters=self.n_clusters)
         self.emotions_ = tuple(e for e in EMOTIONS if e in self.hmms_.emotions_)
@@ -246,9 +256,12 @@ class HeadMotionSynthesizer:
             i = self.hmms_.emotion_index(e)
             trans = np.asarray(self.hmms_.log_transmat_[i], dtype=np.float64)
             exit_ = np.asarray(self.hmms_.log_exit_[i], dtype=np.float64)
+            log_initial, log_bigram = self._restricted_grammar(e)
+            # a cluster with no allowed successor (an emotion seen in one cluster only) cannot be left:
+            # its model gets no exit, the path stays in it
+            exit_ = np.where(np.all(log_bigram == -np.inf, axis=1)[:, None], -np.inf, exit_)
             # renormalise each state's outgoing mass (transitions + exit) exactly in float64
             total = np.logaddexp(np.logaddexp.reduce(trans, axis=-1), exit_)
-            log_initial, log_bigram = self._restricted_grammar(e)
             self._composites[e] = CompositeHMM(
                 log_initial=log_initial,
                 log_start=np.asarray(self.hmms_.log_start_[i], dtype=np.float64),
@@ -282,8 +295,7 @@ class HeadMotionSynthesizer:
             log_init = np.log(init / init.sum())
             rows = big.sum(axis=1, keepdims=True)
             log_big = np.log(np.divide(big, rows, out=np.zeros_like(big), where=rows > 0))
-        # a row with no allowed successor (a support of one cluster) can only stay in its model
-        np.fill_diagonal(log_big, -np.inf)
+        np.fill_diagonal(log_big, -np.inf)  # a new segment changes cluster
         return log_init, log_big
 
     def normalize_prosody(self, prosody, *, speaker: str | None = None) -> np.ndarray:
@@ -420,6 +432,18 @@ class HeadMotionSynthesizer:
         k = self.means_.shape[0] if self.means_.ndim == 2 else -1
         if self.means_.shape != (k, 3) or self.covariances_.shape != (k, 3, 3) or k != self.n_clusters:
             raise FileFormatError(f"model: codebook shapes {self.means_.shape}, {self.covariances_.shape} do not match K={self.n_clusters}")
+        # the settings must describe the arrays: a hand-edited model.json fails here, not in a later synth
+        s = np.shape(self.hmms_.log_start_)[-1]
+        if self.n_states != s or isinstance(self.n_states, bool):
+            raise FileFormatError(f"model.json: settings.n_states is {self.n_states!r}, the HMM arrays have {s} states")
+        try:
+            _check_alpha(self.alpha)
+            for name in ("grammar_scale", "pseudo_count"):
+                value = getattr(self, name)
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+                    raise InputError(f"{name}: expected a finite number >= 0, got {value!r}")
+        except InputError as exc:
+            raise FileFormatError(f"model.json: settings.{exc}") from None
         self._composites = {}
         return self
 
