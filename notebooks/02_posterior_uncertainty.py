@@ -70,7 +70,6 @@ from bayeshead.bayes.calibration import CalibrationWarning, calibrate
 from bayeshead.data.corpus import MOTION_RATE
 from bayeshead.geometry.rotations import ANGLE_NAMES
 from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
-from bayeshead.synthesis.trajectory import apply_amplitude
 
 rng = np.random.default_rng(SEED)  # every random step below draws from this one stream
 
@@ -311,10 +310,9 @@ plt.show()
 # | + path + transitions | FFBS draw | Dirichlet posterior | fixed |
 # | everything | FFBS draw | Dirichlet posterior | emcee posterior |
 #
-# The colored noise is fresh in every take. `sample` draws theta only from a
-# calibration; for "fixed theta" we pass the posterior-median `alpha` and
-# apply the posterior-median gains ourselves with `apply_amplitude`, which is
-# what the sampler does with a drawn theta.
+# The colored noise is fresh in every take. With `calibration=` the sampler
+# draws theta per take from the posterior; for "fixed theta" we pass the
+# posterior-median `alpha` and `gains` instead.
 
 # %%
 u = next(v for v in test if v.emotion == EMOTION)
@@ -334,11 +332,9 @@ configurations = {
 angles = {}
 for label, options in configurations.items():
     fixed_theta = "calibration" not in options
-    takes = model.sample(
-        u.prosody, EMOTION, N_TAKES, rng=rng, speaker=u.speaker, n_frames=n_frames,
-        alpha=theta[0] if fixed_theta else None, **options,
-    )
-    angles[label] = apply_amplitude(takes.angles, theta[1:]) if fixed_theta else takes.angles
+    fixed = dict(alpha=theta[0], gains=theta[1:]) if fixed_theta else {}
+    takes = model.sample(u.prosody, EMOTION, N_TAKES, rng=rng, speaker=u.speaker, n_frames=n_frames, **fixed, **options)
+    angles[label] = takes.angles
 
 # %% [markdown]
 # The 90 % pointwise credible band of each configuration (pitch, the angle

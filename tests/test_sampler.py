@@ -79,7 +79,8 @@ def test_band_and_xarray(setup):
 @pytest.mark.parametrize(
     "kwargs, match",
     [(dict(n_takes=0), "n_takes"), (dict(mode="best"), "mode"), (dict(temperature=0.0), "temperature"),
-     (dict(alpha=-0.1), "alpha")],
+     (dict(alpha=-0.1), "alpha"), (dict(gains=[1.0, 0.0, 1.0]), "gains"), (dict(gains=[1.0, 2.0]), "gains"),
+     (dict(gains=[1.0, 1.0, 1.0], calibration=object()), "not both")],
 )
 def test_bad_arguments(setup, kwargs, match):
     model, _, test = setup
@@ -89,3 +90,20 @@ def test_bad_arguments(setup, kwargs, match):
     n = args.pop("n_takes")
     with pytest.raises(InputError, match=match):
         sample_takes(model, u.prosody, u.emotion, n, rng=0, **args)
+
+
+def test_fixed_gains_scale_the_same_takes_about_the_neutral_pose(setup):
+    """gains= is apply_amplitude on the unit-gain takes (same seed, same paths and noise): checked
+    against the independent implementation, and unit gains reproduce the default bit for bit."""
+    from bayeshead.synthesis.trajectory import apply_amplitude
+
+    model, _, test = setup
+    u = test[2]
+    base = sample_takes(model, u.prosody, u.emotion, 3, rng=5, alpha=0.3)
+    same = sample_takes(model, u.prosody, u.emotion, 3, rng=5, alpha=0.3, gains=[1.0, 1.0, 1.0])
+    assert same.angles.tobytes() == base.angles.tobytes()
+    g = np.array([1.5, 0.5, 0.8])
+    scaled = sample_takes(model, u.prosody, u.emotion, 3, rng=5, alpha=0.3, gains=g)
+    np.testing.assert_array_equal(scaled.clusters_60, base.clusters_60)
+    np.testing.assert_allclose(scaled.angles, apply_amplitude(base.angles, np.repeat(g[None], 3, axis=0)), atol=1e-12)
+    np.testing.assert_array_equal(scaled.gains, np.repeat(g[None], 3, axis=0))

@@ -120,6 +120,13 @@ def _with_bigram(comp: CompositeHMM, transmat: np.ndarray, initial: np.ndarray) 
     return dataclasses.replace(comp, log_bigram=log_big, log_initial=log_init)
 
 
+def _check_gains(gains) -> np.ndarray:
+    g = np.asarray(gains, dtype=float)
+    if g.shape != (3,) or not np.all(np.isfinite(g)) or np.any(g <= 0):
+        raise InputError(f"gains: expected three finite gains > 0 (pitch, yaw, roll), got {np.asarray(gains).tolist()}")
+    return g
+
+
 def sample_takes(
     model,
     prosody,
@@ -134,6 +141,7 @@ def sample_takes(
     transitions=None,
     calibration=None,
     alpha: float | None = None,
+    gains=None,
 ) -> Takes:
     """Draw ``n_takes`` takes of head motion for one utterance.
 
@@ -160,6 +168,10 @@ def sample_takes(
         Draw theta = (alpha, gains) per take from its posterior draws.
     alpha : float, optional
         Noise attenuation when no calibration is given (default: the model's).
+    gains : array_like (3,), optional
+        Fixed amplitude gains (pitch, yaw, roll) > 0 when no calibration is
+        given (default 1): with ``alpha`` a fixed theta, e.g. a posterior
+        mean or median, to compare with draws from the posterior.
     """
     if mode not in MODES:
         raise InputError(f"mode: expected one of {MODES}, got {mode!r}")
@@ -169,6 +181,8 @@ def sample_takes(
     temperature = float(temperature)
     if not np.isfinite(temperature) or temperature <= 0:
         raise InputError(f"temperature: expected a number > 0, got {temperature}")
+    if calibration is not None and gains is not None:
+        raise InputError("gains: the calibration draws the gains; pass gains= or calibration=, not both")
     e = model._emotion(emotion)
     gen = as_generator(rng)
     log_em = model.emission_log_likelihood(prosody, e, speaker=speaker)
@@ -195,7 +209,8 @@ def sample_takes(
         alphas, gains = pick[:, 0], pick[:, 1:4]
     else:
         a = _check_alpha(model.alpha if alpha is None else alpha)
-        alphas, gains = np.full(n, a), np.ones((n, 3))
+        fixed = np.ones(3) if gains is None else _check_gains(gains)
+        alphas, gains = np.full(n, a), np.repeat(fixed[None], n, axis=0)
     path120 = np.stack([upsample_path(p, t120) for p in paths])
     noise = gen.standard_normal((n, t120, 3))
     angles = np.empty((n, t120, 3))
@@ -205,7 +220,7 @@ def sample_takes(
             path120[idx], model.means_, model.covariances_, alpha=float(a_val), step=KEY_STEP, standard_normal=noise[idx]
         )
         angles[idx] = traj.angles
-    if calibration is not None:
+    if calibration is not None or np.any(gains != 1.0):
         angles = apply_amplitude(angles, gains)
     sources = {
         "paths": mode == "posterior",

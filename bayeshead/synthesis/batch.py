@@ -147,6 +147,7 @@ def sample_batch(
     transitions=None,
     calibration=None,
     alpha: float | None = None,
+    gains=None,
     rng=None,
     indices=None,
     n_jobs: int | None = None,
@@ -162,7 +163,7 @@ def sample_batch(
         As in :func:`synthesize_batch`.
     n_takes : int
         Takes per sentence.
-    mode, temperature, transitions, calibration, alpha
+    mode, temperature, transitions, calibration, alpha, gains
         As in :func:`~bayeshead.bayes.sampler.sample_takes`, for every sentence.
     rng, indices, n_jobs, progress
         As in :func:`synthesize_batch`.
@@ -177,7 +178,7 @@ def sample_batch(
     items = _items(model, prosodies, emotions, speakers, n_frames)
     options = dict(
         n_takes=n_takes, mode=mode, temperature=temperature, transitions=transitions, calibration=calibration,
-        alpha=alpha,
+        alpha=alpha, gains=gains,
     )
     return _run(model, "sample", items, options, rng, indices, n_jobs, progress)
 
