@@ -46,7 +46,7 @@ import numpy as np
 from _common import Context, Section, at_most
 from _corpus import PAPER_SENTENCES_PER_EMOTION, paper_corpus, segment_groups
 
-from bayeshead.models import cluster_hmm as ch
+from bayeshead.models import _baum_welch as bw
 from bayeshead.models.cluster_hmm import ClusterHMMSet
 
 FAR = 1.0e3
@@ -86,7 +86,7 @@ def _exit_frame_log_density(n_features: int) -> float:
     return -0.5 * n_features * np.log(2.0 * np.pi)
 
 
-def fit_hmmlearn(segments, start: "ch._HMMParams", *, max_iter: int, tol: float, reg_covar: float, implementation: str):
+def fit_hmmlearn(segments, start: "bw._HMMParams", *, max_iter: int, tol: float, reg_covar: float, implementation: str):
     """Fit one hmmlearn model from ``start``; (seconds, log-likelihood with exit, iterations, converged)."""
     cls = _hmmlearn_class()
     s, m = start.weights.shape
@@ -141,10 +141,10 @@ def _starts(model: ClusterHMMSet, datasets, names):
     """bayeshead's starting point of the full-mixture stage: time split, single-Gaussian EM, mix-up."""
     s, m, ct, reg = int(model.n_states), int(model.n_mixtures), model.covariance_type, float(model.reg_covar)
     em = dict(covariance_type=ct, tol=float(model.tol), reg_covar=reg)
-    with ch._torch_single_thread():
-        single = [ch._time_split_init(d, n_states=s, n_mixtures=1, covariance_type=ct, reg_covar=reg) for d in datasets]
-        first = ch._baum_welch(datasets, single, names, max_iter=int(model.init_iter), **em)
-        mixed = [ch._mix_up(d, f.params, n_mixtures=m, covariance_type=ct, reg_covar=reg) for d, f in zip(datasets, first)]
+    with bw._torch_single_thread():
+        single = [bw._time_split_init(d, n_states=s, n_mixtures=1, covariance_type=ct, reg_covar=reg) for d in datasets]
+        first = bw._baum_welch(datasets, single, names, max_iter=int(model.init_iter), **em)
+        mixed = [bw._mix_up(d, f.params, n_mixtures=m, covariance_type=ct, reg_covar=reg) for d, f in zip(datasets, first)]
     return first, mixed
 
 
@@ -216,8 +216,8 @@ def _run(ctx: Context, *, budget: float | None, implementation: str) -> Section:
     # bayeshead's full-mixture stage on the same subset from the same start (same-work comparison)
     sub = list(idx)
     t0 = time.perf_counter()
-    with ch._torch_single_thread():
-        ch._baum_welch(
+    with bw._torch_single_thread():
+        bw._baum_welch(
             [datasets[j] for j in sub], [mixed[j] for j in sub], [names[j] for j in sub],
             covariance_type=model.covariance_type, max_iter=int(model.max_iter), tol=float(model.tol),
             reg_covar=float(model.reg_covar),

@@ -13,7 +13,7 @@ from scipy.stats import multivariate_normal
 
 from bayeshead import BayesheadError, FileFormatError, InputError
 from bayeshead.models import ClusterHMMSet
-from bayeshead.models import cluster_hmm as ch
+from bayeshead.models import _baum_welch as bw
 
 hmmlearn_hmm = pytest.importorskip("hmmlearn.hmm")
 
@@ -65,7 +65,7 @@ def fitted(simulated):
 
 
 def _params(model, e=0, k=0):
-    return ch._HMMParams(
+    return bw._HMMParams(
         model.log_start_[e, k], model.log_transmat_[e, k], model.log_exit_[e, k],
         model.weights_[e, k], model.means_[e, k], model.covariances_[e, k],
     )
@@ -168,12 +168,12 @@ def test_one_baum_welch_iteration_matches_hmmlearn(simulated):
     # the previous means, which adds (mu_new - mu_old)(mu_new - mu_old)^T to
     # the maximum-likelihood covariance; that term is removed before comparing.
     segments = simulated[0][:150]
-    init = ch._time_split_init(segments, n_states=2, n_mixtures=2, covariance_type="full", reg_covar=1e-10)
+    init = bw._time_split_init(segments, n_states=2, n_mixtures=2, covariance_type="full", reg_covar=1e-10)
     h, dummy, _ = _hmmlearn_with_exit(init, n_iter=1, params="stmcw")
     X = np.vstack([np.vstack([x, dummy]) for x in segments])
     h.fit(X, [x.shape[0] + 1 for x in segments])
-    with ch._torch_single_thread():
-        (res,) = ch._baum_welch(
+    with bw._torch_single_thread():
+        (res,) = bw._baum_welch(
             [segments], [init], ["test"], covariance_type="full", max_iter=1, tol=0.0, reg_covar=1e-10
         )
     assert res.n_iter == 1
@@ -189,8 +189,8 @@ def test_one_baum_welch_iteration_matches_hmmlearn(simulated):
     offset = -0.5 * D * np.log(2 * np.pi)
     h0, dummy, _ = _hmmlearn_with_exit(init)
     ref = sum(h0.score(np.vstack([x, dummy])) - offset for x in segments)
-    with ch._torch_single_thread():
-        (res0,) = ch._baum_welch(
+    with bw._torch_single_thread():
+        (res0,) = bw._baum_welch(
             [segments], [init], ["test"], covariance_type="full", max_iter=0, tol=0.0, reg_covar=1e-10
         )
     assert res0.log_likelihood == pytest.approx(ref, rel=1e-10)
@@ -230,7 +230,7 @@ def test_default_pomegranate_init_fails_where_time_split_does_not(rng):
         states, edges=f32([[0.9, 0.1], [0.0, 0.9]]), starts=f32([1, 0]), ends=f32([0, 0.1]),
         max_iter=10, random_state=0,
     )
-    with ch._torch_single_thread():
+    with bw._torch_single_thread():
         try:
             naive.fit([torch.from_numpy(x.astype(np.float32)) for x in segments])
             failed = bool(torch.isnan(naive.edges).any())
@@ -344,13 +344,13 @@ def test_bad_inputs(simulated):
 
 def test_collapsed_component_stops_em_with_a_warning(simulated):
     segments = simulated[0][:50]
-    p = ch._time_split_init(segments, n_states=2, n_mixtures=2, covariance_type="full", reg_covar=1e-3)
-    hmm = ch._to_pomegranate(p, "full")
+    p = bw._time_split_init(segments, n_states=2, n_mixtures=2, covariance_type="full", reg_covar=1e-3)
+    hmm = bw._to_pomegranate(p, "full")
     X = np.vstack(segments)
     gamma = np.zeros((X.shape[0], 2))
     gamma[:, 0] = 1.0  # state 1 gets no frames at all
-    with ch._torch_single_thread():
-        out = ch._pomegranate_m_step(
+    with bw._torch_single_thread():
+        out = bw._pomegranate_m_step(
             hmm, torch.from_numpy(X.astype(np.float32)), gamma, np.eye(2), np.array([50.0, 0]), np.array([0, 50.0]),
             covariance_type="full", reg_covar=1e-3,
         )
@@ -359,7 +359,7 @@ def test_collapsed_component_stops_em_with_a_warning(simulated):
 
 def test_failed_update_stops_em_at_last_good_parameters(simulated, monkeypatch):
     segments = simulated[0][:80]
-    real = ch._pomegranate_m_step
+    real = bw._pomegranate_m_step
     calls = []
 
     def third_update_fails(*args, **kwargs):
@@ -368,7 +368,7 @@ def test_failed_update_stops_em_at_last_good_parameters(simulated, monkeypatch):
 
     kw = dict(n_mixtures=1, tol=0.0, min_segments=1, min_frames=1)
     reference = ClusterHMMSet(max_iter=2, **kw).fit({("neutral", 0): segments}, n_clusters=1)
-    monkeypatch.setattr(ch, "_pomegranate_m_step", third_update_fails)
+    monkeypatch.setattr(bw, "_pomegranate_m_step", third_update_fails)
     model = ClusterHMMSet(**kw)
     with pytest.warns(UserWarning, match=r"emotion='neutral', cluster=0\).*after 2 iterations") as record:
         model.fit({("neutral", 0): segments}, n_clusters=1)

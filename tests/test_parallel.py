@@ -16,6 +16,7 @@ from bayeshead import InputError, save_corpus
 from bayeshead.bayes.sampler import sample_takes
 from bayeshead.cli import build_parser, main
 from bayeshead.models import ClusterHMMSet
+from bayeshead.models import _baum_welch as bw
 from bayeshead.models import cluster_hmm as ch
 from bayeshead.synthesis.batch import sample_batch, sentence_seeds, synthesize_batch
 from bayeshead.synthesis.export import write_takes
@@ -102,12 +103,12 @@ def test_early_stop_warnings_reach_the_caller_in_model_order(monkeypatch):
     data = _segments(3)
     failing = sum(a.shape[0] for a in data[("neutral", 2)])
     assert failing not in [sum(a.shape[0] for a in data[("neutral", k)]) for k in (0, 1, 3)]
-    real = ch._pomegranate_m_step
+    real = bw._pomegranate_m_step
 
     def fail_for_cluster_2(hmm, X32, *args, **kwargs):
         return None if X32.shape[0] == failing else real(hmm, X32, *args, **kwargs)
 
-    monkeypatch.setattr(ch, "_pomegranate_m_step", fail_for_cluster_2)
+    monkeypatch.setattr(bw, "_pomegranate_m_step", fail_for_cluster_2)
     kw = dict(min_segments=1, min_frames=1)
     with pytest.warns(UserWarning) as serial_record:
         serial = ClusterHMMSet(**kw).fit(data, n_clusters=4)
