@@ -38,9 +38,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from bayeshead._errors import InputError
+from bayeshead._parallel import check_n_jobs, n_workers, single_thread_blas
 from bayeshead._random import as_generator
 from bayeshead.data.corpus import PROSODY_FEATURES
-from bayeshead._parallel import check_n_jobs, n_workers, single_thread_blas
 
 __all__ = ["sample_batch", "sentence_seeds", "synthesize_batch"]
 
