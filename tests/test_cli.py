@@ -182,3 +182,15 @@ def test_synth_preview(model_dir, tmp_path):
     assert main(["synth", str(model_dir), "--corpus", str(SHIPPED_CORPUS), "--utterance", "s000_neutral",
                  "--preview", "-o", str(out)]) == 0
     assert (out / "take_0.gif").stat().st_size > 1000 and (out / "take_0_strip.png").is_file()
+
+
+def test_main_restores_the_warning_format(capsys):
+    """The CLI's one-line warning format is for the command's duration only (main() can run in-process)."""
+    import warnings
+
+    from bayeshead.cli import main
+
+    before = warnings.formatwarning
+    assert main(["corpus", "info", "/nonexistent/corpus.nc"]) == 1
+    assert warnings.formatwarning is before
+    assert "bayeshead: error:" in capsys.readouterr().err

@@ -37,6 +37,7 @@ def main(argv=None) -> int:
     """Entry point of the console script. Returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = warnings.formatwarning  # restored below: main() may be called in-process (tests, notebooks)
     warnings.formatwarning = _format_warning
     try:
         result = args.func(args)
@@ -56,6 +57,8 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("bayeshead: interrupted", file=sys.stderr)
         return 130
+    finally:
+        warnings.formatwarning = previous
 
 
 if __name__ == "__main__":  # pragma: no cover
