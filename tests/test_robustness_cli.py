@@ -817,7 +817,7 @@ mode, kind, target, source = sys.argv[1], sys.argv[2], Path(sys.argv[3]), sys.ar
 
 def stall():
     print("stalled", flush=True)
-    time.sleep(300)  # the parent SIGKILLs us here
+    sys.stdin.read()  # blocks until the parent SIGKILLs us (it never writes to or closes our stdin first)
 
 
 def ours(file) -> bool:
@@ -890,7 +890,7 @@ def _files(folder: Path) -> dict:
 def _kill_writer(mode: str, kind: str, target: Path, source) -> str:
     proc = subprocess.Popen(
         [sys.executable, "-c", _KILLED_WRITER, mode, kind, str(target), str(source)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
     try:
         seen = []
@@ -906,7 +906,7 @@ def _kill_writer(mode: str, kind: str, target: Path, source) -> str:
             while proc.poll() is None and time.monotonic() < deadline:
                 if any(p.name.startswith(f".{target.name}.") for p in target.parent.iterdir()):
                     break
-                time.sleep(0.0005)
+                time.sleep(0.0005)  # polling: no portable way to wait for a file to appear
         else:
             assert seen and seen[-1] == "stalled", f"writer did not reach the stall point: {seen} {proc.stderr.read()}"
         proc.send_signal(signal.SIGKILL)
@@ -914,6 +914,7 @@ def _kill_writer(mode: str, kind: str, target: Path, source) -> str:
     finally:
         if proc.poll() is None:
             proc.kill()
+        proc.stdin.close()
         proc.stdout.close()
         proc.stderr.close()
     return "killed" if proc.returncode == -signal.SIGKILL else "finished"

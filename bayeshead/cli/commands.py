@@ -234,7 +234,9 @@ def cmd_synth(args) -> int:
     _check_new_dir(args.output, args.force)
     if args.emotion is not None:
         args.emotion = _emotion_option(args.emotion, "--emotion")
-    if args.all or args.n_jobs is not None:
+    if args.n_jobs is not None and not args.all:
+        raise InputError("--n-jobs works with --all (one utterance runs in one process)")
+    if args.all:
         return _synth_all(args)
     if args.wav is not None and args.emotion is None:
         raise InputError("--emotion is required with --wav")
@@ -317,8 +319,6 @@ def _synth_all(args) -> int:
     from bayeshead.synthesis.batch import sample_batch
     from bayeshead.synthesis.export import write_takes
 
-    if not args.all:
-        raise InputError("--n-jobs works with --all (one utterance runs in one process)")
     if args.corpus is None:
         raise InputError("--all needs --corpus")
     if args.utterance is not None:
