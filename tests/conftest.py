@@ -9,10 +9,16 @@ import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
+TEST_DATA = Path(__file__).resolve().parent / "data"
+CREMA_D = TEST_DATA / "crema_d"  # shipped with the repository (ODbL, see its README and LICENSE)
 
 
 def shared_data_dir() -> Path | None:
-    """../shared/data beside the repo (or $BAYESHEAD_SHARED_DATA), None if absent."""
+    """../shared/data beside the repo (or $BAYESHEAD_SHARED_DATA), None if absent.
+
+    Only the Bandai-Namco BVH (non-commercial licence) is read from there; the
+    CREMA-D clips ship in ``tests/data/crema_d`` so their tests run in every clone.
+    """
     env = os.environ.get("BAYESHEAD_SHARED_DATA")
     for cand in ([Path(env)] if env else []) + [REPO.parent / "shared" / "data"]:
         if cand.is_dir():
@@ -24,6 +30,15 @@ def shared_data_dir() -> Path | None:
 def rng():
     """A seeded Generator; tests must not depend on its particular draws."""
     return np.random.default_rng(20070301)
+
+
+@pytest.fixture(scope="session")
+def crema_d() -> Path:
+    """The shipped CREMA-D clips: ``crema_d / "speech"`` (WAV) and ``crema_d / "video"`` (FLV)."""
+    for sub in ("speech", "video"):
+        if not any((CREMA_D / sub).iterdir()):
+            raise FileNotFoundError(f"{CREMA_D / sub}: the shipped CREMA-D clips are missing")
+    return CREMA_D
 
 
 @pytest.fixture

@@ -280,12 +280,12 @@ def test_import_rejects_text_file_as_audio(tmp_path, rng):
         import_corpus(d)
 
 
-@pytest.mark.shared_data
-def test_import_real_speech(tmp_path, shared_data):
+def test_import_real_speech(tmp_path, crema_d):
     """CREMA-D clips with a stand-in head-motion CSV of the same duration."""
     from bayeshead.features.audio import load_audio
 
-    clips = sorted((shared_data / "crema_d_speech").glob("1002_DFA_*_XX.wav"))
+    clips = sorted((crema_d / "speech").glob("1002_DFA_*_XX.wav"))
+    assert len(clips) == 6
     emo = {"ANG": "anger", "HAP": "happiness", "NEU": "neutral", "SAD": "sadness"}
     lines = ["utterance_id,emotion,audio,motion,speaker,sentence"]
     for clip in clips:

@@ -7,10 +7,8 @@ alignment and the interpolation through gaps are measured against truth.
 from __future__ import annotations
 
 import json
-import os
 import warnings
 import wave
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -276,24 +274,17 @@ def test_automatic_range_adapts_to_the_voice():
 # ----------------------------------------------------------------------------
 # Real speech (CREMA-D, actor 1002, female)
 # ----------------------------------------------------------------------------
-def _shared_data() -> Path:
-    env = os.environ.get("BAYESHEAD_SHARED_DATA")
-    return Path(env) if env else Path(__file__).resolve().parents[1].parent / "shared" / "data"
-
-
 CREMA_EMOTIONS = ("ANG", "DIS", "FEA", "HAP", "NEU", "SAD")
 
 
 @pytest.fixture(scope="module")
-def crema():
-    folder = _shared_data() / "crema_d_speech"
-    files = {e: folder / f"1002_DFA_{e}_XX.wav" for e in CREMA_EMOTIONS}
-    if not all(f.is_file() for f in files.values()):
-        pytest.skip(f"CREMA-D clips not found in {folder}")
+def crema(crema_d):
+    files = {e: crema_d / "speech" / f"1002_DFA_{e}_XX.wav" for e in CREMA_EMOTIONS}
+    missing = [str(f) for f in files.values() if not f.is_file()]
+    assert not missing, f"shipped CREMA-D clips missing: {missing}"
     return files
 
 
-@pytest.mark.shared_data
 @pytest.mark.parametrize("sex", ["female", None])
 def test_crema_d_speech(crema, sex):
     stats = {}
