@@ -5,6 +5,11 @@ the previous version intact (a killed writer may leave its hidden temp file,
 ``.NAME.*``, beside the output). Errors name the destination, never the temp
 file, and outputs are checked before any work is done
 (:func:`check_output_file`, :func:`check_output_dir`).
+
+Missing parent folders of an output are created (like ``mkdir -p``), but
+only when the output itself is written: the checks only make sure that the
+nearest existing ancestor is a writable folder, and a write that fails
+removes the folders it created, so a failed command leaves nothing behind.
 """
 from __future__ import annotations
 
@@ -36,25 +41,60 @@ def _parent(path: Path) -> Path:
     return path.parent if str(path.parent) else Path(".")
 
 
-def _parent_folder(path: Path) -> Path:
+def _nearest_folder(path: Path) -> Path:
+    """The nearest existing ancestor of ``path`` (its parent if that exists), which must be a folder."""
+    folder = _parent(path)
+    while not folder.exists():
+        if folder.is_symlink():  # a dangling link: makedirs cannot go through it
+            raise InputError(f"{path}: output folder {folder} is a broken link")
+        up = _parent(folder)
+        if up == folder:  # pragma: no cover - a missing root
+            break
+        folder = up
+    if not folder.is_dir():
+        raise InputError(f"{path}: output folder {folder} is a file, not a folder")
+    return folder
+
+
+def _make_parents(path: Path) -> tuple[Path, list[Path]]:
+    """Create the missing parent folders of ``path``; returns the parent and the folders created (outermost first)."""
     parent = _parent(path)
-    if parent.exists() and not parent.is_dir():
-        raise InputError(f"{path}: output folder {parent} is a file, not a folder")
-    if not parent.is_dir():
-        raise InputError(f"{path}: output folder {parent} does not exist")
-    return parent
+    _nearest_folder(path)
+    created = []
+    for folder in reversed([parent, *parent.parents]):
+        if folder.exists():
+            continue
+        try:
+            os.mkdir(folder)
+        except FileExistsError:
+            if not folder.is_dir():
+                _remove_folders(created)
+                raise InputError(f"{path}: output folder {folder} is a file, not a folder") from None
+            continue
+        except OSError as exc:
+            _remove_folders(created)
+            raise InputError(f"{path}: cannot create the output folder {folder} ({exc.strerror or exc})") from None
+        created.append(folder)
+    return parent, created
+
+
+def _remove_folders(created: list[Path]) -> None:
+    """Undo :func:`_make_parents` (innermost first; a folder something else wrote into stays)."""
+    for folder in reversed(created):
+        with contextlib.suppress(OSError):
+            os.rmdir(folder)
 
 
 def _check_folder(path: Path) -> Path:
-    """The folder ``path`` goes into, which must exist and accept new files."""
-    parent = _parent_folder(path)
+    """The nearest existing folder ``path`` would go into, which must accept new files (nothing is created)."""
+    folder = _nearest_folder(path)
     try:  # os.access is no guide for root or read-only mounts: try it
-        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=parent)
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".probe", dir=folder)
     except OSError as exc:
-        raise InputError(f"{path}: cannot write in {parent} ({exc.strerror or exc})") from None
+        raise InputError(f"{path}: cannot write in {folder} ({exc.strerror or exc})") from None
     os.close(fd)
     os.unlink(probe)
-    return parent
+    return folder
 
 
 def check_output_file(path, *, force: bool = False) -> Path:
@@ -129,12 +169,13 @@ def atomic_path(path, *, force: bool = True, suffix: str | None = None):
         raise InputError(f"{path}: is a folder; expected a file")
     if path.exists() and not force:
         raise InputError(f"{path}: output exists; use --force to overwrite")
-    parent = _parent_folder(path)
+    parent, created = _make_parents(path)
     if suffix is None:
         suffix = path.suffix
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=parent)
     except OSError as exc:
+        _remove_folders(created)
         raise InputError(f"{path}: cannot write in {parent} ({exc.strerror or exc})") from None
     os.close(fd)
     tmp = Path(tmp)
@@ -146,6 +187,7 @@ def atomic_path(path, *, force: bool = True, suffix: str | None = None):
     except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+        _remove_folders(created)
         if isinstance(exc, OSError):
             renamed = _naming(exc, tmp, path)
             if renamed is not exc:
@@ -202,10 +244,11 @@ def atomic_dir(path, *, force: bool = False):
         raise InputError(f"{path}: output exists and is not a folder")
     if path.exists() and any(path.iterdir()) and not force:
         raise InputError(f"{path}: output folder exists and is not empty; use --force to overwrite")
-    parent = _parent_folder(path)
+    parent, created = _make_parents(path)
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=parent))
     except OSError as exc:
+        _remove_folders(created)
         raise InputError(f"{path}: cannot write in {parent} ({exc.strerror or exc})") from None
     _default_mode(tmp, directory=True)
     try:
@@ -225,6 +268,7 @@ def atomic_dir(path, *, force: bool = False):
             os.replace(tmp, path)
     except BaseException as exc:
         shutil.rmtree(tmp, ignore_errors=True)
+        _remove_folders(created)
         if isinstance(exc, OSError):
             renamed = _naming(exc, tmp, path)
             if renamed is not exc:

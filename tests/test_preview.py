@@ -248,13 +248,16 @@ def test_head_geometry_rejects_bad_angles(angles):
         ("x.gif", {"fps": True}, "fps"),
         ("x.gif", {"size_px": 10}, "size_px"),
         ("x.gif", {"size_px": 100.5}, "size_px"),
-        ("missing/x.gif", {}, "does not exist"),
+        ("file.txt/x.gif", {}, "is a file, not a folder"),
     ],
 )
 def test_bad_options_raise_and_leave_no_file(tmp_path, rng, name, kwargs, match):
+    if name.startswith("file.txt/"):
+        (tmp_path / "file.txt").write_text("x")
+    before = sorted(tmp_path.iterdir())
     with pytest.raises(InputError, match=match):
         render_preview(_take(0.1, rng), tmp_path / name, **kwargs)
-    assert not any(tmp_path.iterdir())
+    assert sorted(tmp_path.iterdir()) == before
 
 
 def test_existing_file_without_force_is_kept(tmp_path, rng):

@@ -496,13 +496,13 @@ CASES: list[Case] = [
     C("corpus_synth/seed_negative", lambda fx, d: ["corpus", "synth", "-o", d / "c.nc", "--seed", "-3"], 2, r"--seed: expected a non-negative integer seed"),
     C("corpus_synth/seed_not_a_number", lambda fx, d: ["corpus", "synth", "-o", d / "c.nc", "--seed", "abc"], 2, r"--seed: expected an integer, got 'abc'"),
     C("corpus_synth/output_exists", lambda fx, d: ["corpus", "synth", "-o", put(d / "c.nc", "mine"), "--sentences", "1"], 1, r"c\.nc: output exists; use --force to overwrite", sub=True),
-    C("corpus_synth/output_folder_missing", lambda fx, d: ["corpus", "synth", "-o", d / "no" / "c.nc", "--sentences", "1"], 1, r"no/c\.nc: output folder .*no does not exist"),
+    C("corpus_synth/output_folder_under_a_file", lambda fx, d: ["corpus", "synth", "-o", put(d / "f.txt", "x") / "no" / "c.nc", "--sentences", "1"], 1, r"f\.txt/no/c\.nc: output folder .*f\.txt is a file, not a folder"),
     C("corpus_synth/output_parent_is_file", lambda fx, d: ["corpus", "synth", "-o", put(d / "f.txt", "x") / "c.nc", "--sentences", "1"], 1, r"f\.txt/c\.nc: output folder .*f\.txt is a file, not a folder"),
     C("corpus_synth/output_is_folder", lambda fx, d: ["corpus", "synth", "-o", d, "--sentences", "1", V], 1, r": is a folder; expected a file"),
     C("corpus_synth/unwritable", lambda fx, d: ["corpus", "synth", "-o", unwritable(d) / "c.nc", "--sentences", "1"], 1, r"c\.nc: cannot write in .*(Permission denied|Read-only)", sub=True),
     C("corpus_synth/full_disk", lambda fx, d: ["corpus", "synth", "-o", d / "c.nc", "--sentences", "2"], 1, r"c\.nc: .*(File too large|No space left)", sub=True, limit=20_000),
     C("corpus_synth/wav_dir_is_file", lambda fx, d: ["corpus", "synth", "-o", d / "c.nc", "--sentences", "1", "--wav-dir", put(d / "w", "x")], 1, r"w: output exists and is not a folder"),
-    C("corpus_synth/wavs_then_missing_folder", lambda fx, d: ["corpus", "synth", "-o", d / "no" / "c.nc", "--sentences", "1", "--wav-dir", d / "wav"], 1, r"no/c\.nc: output folder .* does not exist"),
+    C("corpus_synth/wavs_then_folder_under_a_file", lambda fx, d: ["corpus", "synth", "-o", put(d / "f.txt", "x") / "no" / "c.nc", "--sentences", "1", "--wav-dir", d / "wav"], 1, r"f\.txt/no/c\.nc: output folder .*f\.txt is a file, not a folder"),
     C("corpus_synth/wav_exists", lambda fx, d: ["corpus", "synth", "-o", d / "c.nc", "--sentences", "1", "--wav-dir", (put(d / "wav" / "s000_neutral.wav", b"mine"), d / "wav")[1]], 1, r"s000_neutral\.wav: output exists .* use --force"),
     # ---------------------------------------------------------------- corpus import: the manifest
     C("corpus_import/manifest_missing", lambda fx, d: ["corpus", "import", d / "none.csv", "-o", d / "out.nc"], 1, r"none\.csv: no such manifest file", sub=True),
@@ -571,7 +571,7 @@ CASES: list[Case] = [
     C("corpus_import/pitch_ceiling_below_floor", lambda fx, d: ["corpus", "import", one_row(d), "-o", d / "o.nc", "--pitch-floor", "300", "--pitch-ceiling", "100"], 1, r"--pitch-ceiling \(100 Hz\) must be above --pitch-floor \(300 Hz\)"),
     C("corpus_import/pitch_ceiling_above_nyquist", lambda fx, d: ["corpus", "import", one_row(d, audio="a.wav", files={"a.wav": _rate(8000)}), "-o", d / "o.nc", "--pitch-ceiling", "6000"], 1, r"row 1, column audio: .*a\.wav: pitch_ceiling 6000 Hz is above the Nyquist frequency 4000 Hz"),
     C("corpus_import/output_exists", lambda fx, d: ["corpus", "import", one_row(d), "-o", put(d / "out.nc", "mine")], 1, r"out\.nc: output exists; use --force to overwrite", sub=True),
-    C("corpus_import/output_folder_missing", lambda fx, d: ["corpus", "import", one_row(d), "-o", d / "no" / "out.nc"], 1, r"no/out\.nc: output folder .* does not exist"),
+    C("corpus_import/output_folder_under_a_file", lambda fx, d: ["corpus", "import", one_row(d), "-o", put(d / "f.txt", "x") / "no" / "out.nc"], 1, r"f\.txt/no/out\.nc: output folder .*f\.txt is a file, not a folder"),
     C("corpus_import/output_unwritable", lambda fx, d: ["corpus", "import", one_row(d), "-o", unwritable(d) / "out.nc"], 1, r"out\.nc: cannot write in"),
     # ---------------------------------------------------------------- corpus info
     *_corpus_cases("corpus info", ["missing", "zero_bytes", "png", "truncated", "folder"], subs=("png",)),
@@ -590,7 +590,7 @@ CASES: list[Case] = [
     *_corpus_cases("analyze", ["missing", "zero_bytes", "truncated", "folder"], subs=("truncated",)),
     C("analyze/json_exists", lambda fx, d: ["analyze", fx.corpus, "--json", put(d / "t.json", "{}")], 1, r"t\.json: output exists; use --force to overwrite", sub=True),
     C("analyze/plot_exists", lambda fx, d: ["analyze", fx.corpus, "--json", d / "t.json", "--plot", put(d / "t.png", PNG)], 1, r"t\.png: output exists; use --force"),
-    C("analyze/plot_folder_missing", lambda fx, d: ["analyze", fx.corpus, "--json", d / "t.json", "--plot", d / "no" / "t.png"], 1, r"no/t\.png: output folder .* does not exist"),
+    C("analyze/plot_folder_under_a_file", lambda fx, d: ["analyze", fx.corpus, "--json", d / "t.json", "--plot", put(d / "f.txt", "x") / "no" / "t.png"], 1, r"f\.txt/no/t\.png: output folder .*f\.txt is a file, not a folder"),
     C("analyze/plot_unwritable", lambda fx, d: ["analyze", fx.corpus, "--json", d / "t.json", "--plot", unwritable(d) / "t.png"], 1, r"t\.png: cannot write in"),
     C("analyze/plot_unknown_format", lambda fx, d: ["analyze", fx.corpus, "--json", d / "t.json", "--plot", d / "t.xyz"], 1, r"t\.xyz: unknown image format 'xyz'; expected one of .*png", sub=True),
     C("analyze/json_is_folder", lambda fx, d: ["analyze", fx.corpus, "--json", d, V], 1, r": is a folder; expected a file"),
@@ -611,7 +611,7 @@ CASES: list[Case] = [
     C("fit/output_exists_file", lambda fx, d: ["fit", fx.corpus, "-o", put(d / "m", "mine")], 1, r"m: output exists and is not a folder", sub=True),
     C("fit/output_exists_folder", lambda fx, d: ["fit", fx.corpus, "-o", put(d / "m" / "x", "mine").parent], 1, r"m: output folder exists and is not empty; use --force to overwrite"),
     C("fit/output_file_with_force", lambda fx, d: ["fit", fx.corpus, "-o", put(d / "m", "mine"), V, *FIT_SMALL], 1, r"m: output exists and is not a folder"),
-    C("fit/output_folder_missing", lambda fx, d: ["fit", fx.corpus, "-o", d / "no" / "m", *FIT_SMALL], 1, r"no/m: output folder .* does not exist"),
+    C("fit/output_folder_under_a_file", lambda fx, d: ["fit", fx.corpus, "-o", put(d / "f.txt", "x") / "no" / "m", *FIT_SMALL], 1, r"f\.txt/no/m: output folder .*f\.txt is a file, not a folder"),
     C("fit/output_unwritable", lambda fx, d: ["fit", fx.corpus, "-o", unwritable(d) / "m", *FIT_SMALL], 1, r"m: cannot write in", sub=True),
     C("fit/full_disk", _full_disk_fit, 1, r"m/arrays\.npz: .*(File too large|No space left)", sub=True, limit=4000),
     C("fit/no_prosody", _corpus_arg("fit", _no_prosody, *FIT_SMALL), 1, r"np\.nc: \d+ utterance\(s\) have no prosody \(first: s\d+_\w+\); import them with audio"),
@@ -647,7 +647,7 @@ CASES: list[Case] = [
     C("synth/wav_is_folder", lambda fx, d: ["synth", fx.model, "--wav", d, "--emotion", "sad", "-o", d / "out"], 1, r": not a file; expected a WAV file"),
     C("synth/output_not_empty", lambda fx, d: _s(fx, d)[:-1] + [put(d / "out" / "keep.txt", "mine").parent], 1, r"out: output folder exists and is not empty; use --force", sub=True),
     C("synth/output_is_file", lambda fx, d: _s(fx, d)[:-1] + [put(d / "out", "mine"), V], 1, r"out: output exists and is not a folder"),
-    C("synth/output_folder_missing", lambda fx, d: _s(fx, d)[:-1] + [d / "no" / "out"], 1, r"no/out: output folder .* does not exist"),
+    C("synth/output_folder_under_a_file", lambda fx, d: _s(fx, d)[:-1] + [put(d / "f.txt", "x") / "no" / "out"], 1, r"f\.txt/no/out: output folder .*f\.txt is a file, not a folder"),
     C("synth/output_unwritable", lambda fx, d: _s(fx, d)[:-1] + [unwritable(d) / "out"], 1, r"out: cannot write in"),
     # ---------------------------------------------------------------- evaluate
     C("evaluate/alpha_negative", lambda fx, d: ["evaluate", fx.model, fx.corpus, "--alpha", "-2"], 2, r"--alpha: expected a number >= 0"),
@@ -655,7 +655,7 @@ CASES: list[Case] = [
     *_model_cases("evaluate", ["missing", "truncated_npz", "pickle_npz", "version"], subs=("missing",)),
     *_corpus_cases("evaluate", ["missing", "truncated", "png"], ("truncated",)),
     C("evaluate/json_exists", lambda fx, d: ["evaluate", fx.model, fx.corpus, "--json", put(d / "e.json", "{}")], 1, r"e\.json: output exists; use --force"),
-    C("evaluate/plot_folder_missing", lambda fx, d: ["evaluate", fx.model, fx.corpus, "--json", d / "e.json", "--plot", d / "no" / "e.png"], 1, r"no/e\.png: output folder .* does not exist"),
+    C("evaluate/plot_folder_under_a_file", lambda fx, d: ["evaluate", fx.model, fx.corpus, "--json", d / "e.json", "--plot", put(d / "f.txt", "x") / "no" / "e.png"], 1, r"f\.txt/no/e\.png: output folder .*f\.txt is a file, not a folder"),
     C("evaluate/plot_unknown_format", lambda fx, d: ["evaluate", fx.model, fx.corpus, "--plot", d / "e.bmpx"], 1, r"e\.bmpx: unknown image format 'bmpx'"),
     C("evaluate/no_held_out", _corpus_arg("evaluate", _trained_only), 1, r"train\.nc: no held-out utterance"),
     C("evaluate/foreign_without_prosody", _corpus_arg("evaluate", _foreign), 1, r"foreign\.nc: utterance x0 has no prosody"),
@@ -677,13 +677,13 @@ CASES: list[Case] = [
     *_model_cases("check", ["missing", "raw_pickle", "truncated_npz", "version", "file"], subs=("raw_pickle",)),
     *_corpus_cases("check", ["missing", "zero_bytes", "truncated"], ("zero_bytes",)),
     C("check/json_exists", lambda fx, d: ["check", fx.model, fx.corpus, "--json", put(d / "k.json", "{}")], 1, r"k\.json: output exists; use --force"),
-    C("check/json_folder_missing", lambda fx, d: ["check", fx.model, fx.corpus, "--json", d / "no" / "k.json"], 1, r"no/k\.json: output folder .* does not exist"),
+    C("check/json_folder_under_a_file", lambda fx, d: ["check", fx.model, fx.corpus, "--json", put(d / "f.txt", "x") / "no" / "k.json"], 1, r"f\.txt/no/k\.json: output folder .*f\.txt is a file, not a folder"),
     C("check/foreign_corpus", _corpus_arg("check", _foreign), 1, r"foreign\.nc: no utterance of the model's emotions to check"),
     # ---------------------------------------------------------------- demo
     C("demo/seed_negative", lambda fx, d: ["demo", "-o", d / "demo", "--seed", "-1"], 2, r"--seed: expected a non-negative integer seed"),
     C("demo/output_is_file", lambda fx, d: ["demo", "-o", put(d / "demo", "mine")], 1, r"demo: (output )?exists and is not a folder", sub=True),
     C("demo/output_not_empty", lambda fx, d: ["demo", "-o", put(d / "demo" / "keep.txt", "x").parent], 1, r"demo: output folder exists and is not empty; use --force", sub=True),
-    C("demo/output_folder_missing", lambda fx, d: ["demo", "-o", d / "no" / "demo", "--corpus", fx.corpus], 1, r"no/demo: output folder .* does not exist"),
+    C("demo/output_folder_under_a_file", lambda fx, d: ["demo", "-o", put(d / "f.txt", "x") / "no" / "demo", "--corpus", fx.corpus], 1, r"f\.txt/no/demo: output folder .*f\.txt is a file, not a folder"),
     C("demo/output_unwritable", lambda fx, d: ["demo", "-o", unwritable(d) / "demo", "--corpus", fx.corpus], 1, r"demo: cannot write in"),
     *_corpus_cases("demo", ["missing", "png", "truncated", "folder"]),
 ]
@@ -789,6 +789,46 @@ def test_bad_input(case: Case, fx: Fixtures, tmp_path: Path):
         for p in d.rglob("*"):
             if p.is_dir():
                 p.chmod(0o755)
+
+
+# Outputs whose folders do not exist yet: created, as data tools do (mkdir -p).
+MISSING_PARENTS = [
+    ("corpus_synth", lambda fx, d: ["corpus", "synth", "-o", d / "a" / "b" / "c.nc", "--sentences", "1"], ["a/b/c.nc"]),
+    ("corpus_synth_wavs", lambda fx, d: ["corpus", "synth", "-o", d / "a" / "c.nc", "--sentences", "1", "--wav-dir", d / "w" / "x"],
+     ["a/c.nc", "w/x"]),
+    ("analyze", lambda fx, d: ["analyze", fx.corpus, "--json", d / "j" / "t.json", "--plot", d / "p" / "q" / "t.png"],
+     ["j/t.json", "p/q/t.png"]),
+    ("fit", lambda fx, d: ["fit", fx.corpus, "-o", d / "m" / "n" / "model", *FIT_SMALL], ["m/n/model/model.json"]),
+    ("synth", lambda fx, d: _s(fx, d)[:-1] + [d / "out" / "run1" / "take"], ["out/run1/take"]),
+    ("check", lambda fx, d: ["check", fx.model, fx.corpus, "--json", d / "k" / "k.json"], ["k/k.json"]),
+]
+
+
+@pytest.mark.parametrize("builder, outputs", [c[1:] for c in MISSING_PARENTS], ids=[c[0] for c in MISSING_PARENTS])
+def test_missing_output_folders_are_created(builder, outputs, fx, tmp_path):
+    d = tmp_path / "case"
+    d.mkdir()
+    res = _run_in_process([str(a) for a in builder(fx, d)])
+    assert res.code == 0, res.stderr
+    for rel in outputs:
+        assert (d / rel).exists(), f"{rel} was not written: {sorted(str(p.relative_to(d)) for p in d.rglob('*'))}"
+
+
+def test_a_failed_write_removes_the_folders_it_created(tmp_path):
+    from bayeshead._io import atomic_dir, atomic_path
+
+    with pytest.raises(RuntimeError), atomic_path(tmp_path / "a" / "b" / "x.txt") as tmp:
+        tmp.write_text("half")
+        raise RuntimeError("writer failed")
+    with pytest.raises(RuntimeError), atomic_dir(tmp_path / "c" / "d") as tmp:
+        (tmp / "f").write_text("half")
+        raise RuntimeError("writer failed")
+    assert not any(tmp_path.iterdir())
+    # a folder that existed before is kept, only the new ones go
+    (tmp_path / "a").mkdir()
+    with pytest.raises(RuntimeError), atomic_path(tmp_path / "a" / "b" / "x.txt"):
+        raise RuntimeError("writer failed")
+    assert [p.name for p in tmp_path.rglob("*")] == ["a"]
 
 
 def test_catalogue_covers_every_command():
