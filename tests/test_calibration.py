@@ -436,6 +436,7 @@ class _SerialPool:
         return list(map(fn, items))
 
 
+@pytest.mark.reproducibility
 def test_an_emotions_result_does_not_depend_on_the_others_or_the_pool(small):
     model, corpus = small
     kw = dict(n_walkers=10, n_steps=30, n_replicates=MIN_REPLICATES, rng=7)
@@ -447,6 +448,7 @@ def test_an_emotions_result_does_not_depend_on_the_others_or_the_pool(small):
     np.testing.assert_array_equal(alone.draws("anger"), both.draws("anger"))
 
 
+@pytest.mark.reproducibility
 @pytest.mark.slow
 def test_results_do_not_depend_on_n_jobs(small):
     model, corpus = small

@@ -348,6 +348,7 @@ def test_ffbs_draws_match_posterior(engine, g, left_to_right, rng):
     assert _ffbs_check(draws, paths, w_wrong, pair_frames=[0, 2, 4])[0] < FALSE_ALARM / cells
 
 
+@pytest.mark.reproducibility
 def test_sample_reproducible_and_engines_agree(rng):
     m = random_model(rng, 5, 2)
     em = random_emissions(rng, 80, 5, 2, scale=1.0)

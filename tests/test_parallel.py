@@ -69,6 +69,7 @@ def _assert_same_result(a, b):
 # fitting
 
 
+@pytest.mark.reproducibility
 def test_fit_is_bit_identical_for_any_n_jobs(corpus, serial):
     _assert_same_model(serial, HeadMotionSynthesizer(K, rng=0).fit(corpus, n_jobs=2))
 
@@ -141,6 +142,7 @@ def test_balanced_batches_cover_every_model_once(rng):
 # batch synthesis and sampling
 
 
+@pytest.mark.reproducibility
 def test_batch_output_is_bit_identical_for_any_n_jobs(serial, inputs):
     pros, emos, frames = inputs
     one = synthesize_batch(serial, pros, emos, n_frames=frames, rng=5)
@@ -156,6 +158,7 @@ def test_batch_output_is_bit_identical_for_any_n_jobs(serial, inputs):
     assert not np.array_equal(one[0].angles[0], one[0].angles[1])  # the takes really are random
 
 
+@pytest.mark.reproducibility
 def test_a_sentence_depends_only_on_the_seed_and_its_index(serial, inputs):
     pros, emos, _ = inputs
     n = len(pros)
@@ -288,6 +291,7 @@ def test_cli_n_jobs_option_values():
 # a dask.distributed cluster (optional: skipped without dask)
 
 
+@pytest.mark.reproducibility
 def test_batch_on_a_dask_cluster_equals_serial(serial, inputs):
     distributed = pytest.importorskip("distributed")
     pros, emos, _ = inputs

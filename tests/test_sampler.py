@@ -15,6 +15,7 @@ def setup():
     return HeadMotionSynthesizer(rng=0).fit(train), train, test
 
 
+@pytest.mark.reproducibility
 def test_map_single_take_reproduces_synthesize(setup):
     model, _, test = setup
     u = test[0]
@@ -24,6 +25,7 @@ def test_map_single_take_reproduces_synthesize(setup):
     assert takes.angles[0].tobytes() == syn.angles.tobytes()
 
 
+@pytest.mark.reproducibility
 def test_same_seed_same_takes_different_seed_differs(setup):
     model, _, test = setup
     u = test[1]

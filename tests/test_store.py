@@ -22,6 +22,7 @@ def _write(tmp_path, arrays=None, meta=None):
     return d
 
 
+@pytest.mark.reproducibility
 def test_round_trip_bit_identical(tmp_path):
     d = _write(tmp_path)
     meta, arrays = read_model_dir(d)

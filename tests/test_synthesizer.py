@@ -48,6 +48,7 @@ def test_decoding_stays_on_the_emotions_support(fitted, corpus):
             assert np.all(keep[fitted.decode(u.prosody, e).clusters])
 
 
+@pytest.mark.reproducibility
 def test_save_load_bit_identical(fitted, corpus, tmp_path):
     fitted.save(tmp_path / "m")
     back = HeadMotionSynthesizer.load(tmp_path / "m")

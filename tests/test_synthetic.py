@@ -324,6 +324,7 @@ def test_stored_f0_is_praat_style_interpolation_of_the_truth():
     np.testing.assert_array_equal(inside, v)
 
 
+@pytest.mark.reproducibility
 def test_same_seed_same_corpus_different_seed_different():
     a = generate_corpus(n_sentences=2, rng=5, with_markers=True, marker_noise_mm=0.3)
     b = generate_corpus(n_sentences=2, rng=5, with_markers=True, marker_noise_mm=0.3)

@@ -92,6 +92,7 @@ def test_common_random_numbers_equal_the_rng_stream(rng, codebook):
         np.testing.assert_array_equal(a.angles, b.angles)
 
 
+@pytest.mark.reproducibility
 def test_key_rows_only_path_is_bit_identical(rng, codebook):
     means, cov = codebook
     path = _path(rng, 250, cov.shape[0], batch=(3,))
