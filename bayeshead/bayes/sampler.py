@@ -1,4 +1,4 @@
-"""Sampling several takes per sentence (DESIGN.md §6c).
+"""Sampling several takes per sentence (docs/method/bayes.md).
 
 A take is a draw from the posterior predictive of head motion given the
 prosody and the emotion. Each source of uncertainty can be switched on or off:
@@ -31,7 +31,7 @@ from bayeshead._random import as_generator
 from bayeshead.data.corpus import MOTION_RATE
 from bayeshead.geometry.rotations import ANGLE_NAMES
 from bayeshead.models.composite import CompositeHMM, upsample_path
-from bayeshead.synthesis.synthesizer import KEY_STEP, _check_alpha
+from bayeshead.synthesis._options import KEY_STEP, _check_alpha
 from bayeshead.synthesis.trajectory import apply_amplitude, synthesize_trajectory
 
 MODES = ("map", "posterior")

@@ -17,11 +17,10 @@ computed elsewhere from the cluster HMMs' mixtures. Everything works on plain
 arrays; the cluster models and the bigram are fitted in their own modules.
 
 One step of a recursion costs O(K S^2 + K^2) instead of the O((K S)^2) of
-the equivalent dense HMM (:meth:`CompositeHMM.dense`): the within-model
-moves, plus one max (Viterbi) or log-sum-exp (forward, backward) over the
-mass leaving each model into each other model. The time loops run in numba
-when it is installed; a dense pure-numpy recursion is the reference (tests)
-and the fallback (``engine="numpy"``).
+the equivalent dense HMM (:meth:`CompositeHMM.dense`). The time loops
+(:mod:`bayeshead.models._composite_kernels`) run in numba when it is
+installed; a dense pure-numpy recursion is the reference (tests) and the
+fallback (``engine="numpy"``).
 """
 from __future__ import annotations
 
@@ -33,16 +32,21 @@ import numpy as np
 
 from bayeshead._errors import InputError
 from bayeshead._random import as_generator
-
-try:  # numba speeds up the time loops; without it the numpy engine is used.
-    import numba
-except ImportError:  # pragma: no cover - numba is installed in development
-    numba = None
+from bayeshead.models._composite_kernels import (
+    HAVE_NUMBA,
+    _backward_dense,
+    _backward_numba,
+    _entry_log_mass,
+    _ffbs_numba,
+    _ffbs_numpy,
+    _forward_dense,
+    _forward_numba,
+    _logsumexp,
+    _viterbi_dense,
+    _viterbi_numba,
+)
 
 __all__ = ["CompositeHMM", "DecodeResult", "Posterior", "upsample_path", "HAVE_NUMBA"]
-
-HAVE_NUMBA = numba is not None
-"""Whether the numba engine is available."""
 
 Engine = Literal["auto", "numba", "numpy"]
 
@@ -68,8 +72,9 @@ class DecodeResult:
         State ``s`` within the cluster model (``states % S``).
     log_prob : float
         Log weight of the best path: ``log P(O, path)`` when
-        ``grammar_scale == 1``, otherwise the same sum with the bigram terms
-        multiplied by the grammar scale (nats).
+        ``grammar_scale == 1`` and ``insertion == 0``, otherwise the same sum
+        with the bigram terms multiplied by the grammar scale and the
+        insertion added once per cluster change (nats).
     """
 
     states: np.ndarray
@@ -133,12 +138,20 @@ class CompositeHMM:
         Weight ``g >= 0`` multiplying ``log_bigram`` (the bigram weight of
         speech recognition). With ``g != 1`` the composite "transition
         matrix" is no longer normalised; see :meth:`forward_backward`.
+    insertion : float, default 0
+        Log weight ``p`` added at every cluster change (the word insertion
+        penalty of connected-word recognition, here usually a bonus, ``p >
+        0``: more, shorter segments). With ``p != 0`` the composite
+        transitions are not normalised either; every decoder (Viterbi,
+        forward-backward, sampling, both engines) uses the same weights.
+        :func:`bayeshead.models.insertion.fit_insertion` fits it to a
+        segment rate.
 
     Notes
     -----
     The composite transition from ``(k, s)`` to ``(l, s')`` is
     ``transmat[k, s, s']`` when ``l == k`` and
-    ``exit[k, s] * bigram[k, l] ** g * start[l, s']`` when ``l != k``; the
+    ``exit[k, s] * bigram[k, l] ** g * exp(p) * start[l, s']`` when ``l != k``; the
     initial probability of ``(k, s)`` is ``initial[k] * start[k, s]``.
     Because the bigram diagonal is zero each dense entry comes from exactly one
     route, so a path's log weight is the plain sum of the terms it uses, and
@@ -151,6 +164,7 @@ class CompositeHMM:
     log_exit: np.ndarray
     log_bigram: np.ndarray
     grammar_scale: float = 1.0
+    insertion: float = 0.0
 
     def __post_init__(self):
         init = _as_log_array("log_initial", self.log_initial, ndim=1)
@@ -173,6 +187,9 @@ class CompositeHMM:
         g = self.grammar_scale
         if isinstance(g, bool) or not isinstance(g, numbers.Real) or not np.isfinite(g) or g < 0:
             raise InputError(f"grammar_scale: expected a finite number >= 0, got {g!r}")
+        p = self.insertion
+        if isinstance(p, bool) or not isinstance(p, numbers.Real) or not np.isfinite(p):
+            raise InputError(f"insertion: expected a finite log weight per cluster change (nats), got {p!r}")
 
         _check_sums("log_initial", np.exp(init).sum(), "the probabilities")
         _check_sums("log_start", np.exp(start).sum(axis=1), "row k={}")
@@ -198,6 +215,7 @@ class CompositeHMM:
         object.__setattr__(self, "log_exit", exit_)
         object.__setattr__(self, "log_bigram", bigram)
         object.__setattr__(self, "grammar_scale", float(g))
+        object.__setattr__(self, "insertion", float(p))
 
     # -- sizes -------------------------------------------------------------
 
@@ -225,7 +243,7 @@ class CompositeHMM:
         -------
         log_startprob : ndarray, shape (K * S,)
         log_transmat : ndarray, shape (K * S, K * S)
-            Rows sum to one only when ``grammar_scale == 1``.
+            Rows sum to one only when ``grammar_scale == 1`` and ``insertion == 0``.
         """
         K, S = self.n_clusters, self.n_sub_states
         gb = self._scaled_bigram()
@@ -242,9 +260,17 @@ class CompositeHMM:
         return log_startprob, log_transmat
 
     def _scaled_bigram(self) -> np.ndarray:
+        """The log weight of entering model l from model k: ``g log P(l | k) + p`` (-inf where forbidden).
+
+        Every decoder and both engines take the cluster-change weights from
+        here, so the grammar scale and the insertion act identically in all.
+        """
         # g * (-inf) must stay -inf, also for g = 0 (0 * -inf would be nan).
         b = self.log_bigram
-        return np.where(b == -np.inf, -np.inf, self.grammar_scale * np.where(b == -np.inf, 0.0, b))
+        scaled = self.grammar_scale * np.where(b == -np.inf, 0.0, b)
+        if self.insertion != 0.0:  # adding 0.0 would only flip the sign of zeros; skip it
+            scaled = scaled + self.insertion
+        return np.where(b == -np.inf, -np.inf, scaled)
 
     def _kernel_args(self):
         log_init_flat = np.ascontiguousarray(self.log_initial[:, None] + self.log_start)
@@ -315,11 +341,12 @@ class CompositeHMM:
 
         Notes
         -----
-        With ``grammar_scale = g != 1`` the composite transitions do not sum to
-        one. They are *not* renormalised: forward-backward gives the exact
-        marginals of the distribution over paths proportional to the weights
-        Viterbi maximises,
-        ``q(c | O) ∝ p(O | c) P_0 prod(transitions) prod(bigram ** g)``,
+        With ``grammar_scale = g != 1`` (or ``insertion = p != 0``) the
+        composite transitions do not sum to one. They are *not* renormalised:
+        forward-backward gives the exact marginals of the distribution over
+        paths proportional to the weights Viterbi maximises,
+        ``q(c | O) ∝ p(O | c) P_0 prod(transitions) prod(bigram ** g) exp(p n(c))``
+        with ``n(c)`` the number of cluster changes,
         so the Viterbi path is the mode of the distribution that
         :meth:`sample` draws from. ``log_likelihood`` is then ``log`` of the
         normaliser of ``q``, not ``log p(O)``. (Renormalising each bigram row
@@ -375,7 +402,8 @@ class CompositeHMM:
             ``tau > 0``. The emissions are tempered by ``1 / tau``: the paths
             are exact draws from ``q_tau(c | O) ∝ P(c) p(O | c) ** (1 / tau)``,
             where ``P(c)`` is the composite prior over state paths (bigram
-            scaled by ``grammar_scale``). ``tau = 1`` is the posterior
+            scaled by ``grammar_scale``, times ``exp(insertion)`` per cluster
+            change). ``tau = 1`` is the posterior
             ``P(c | O)``; ``tau > 1`` flattens the likelihood (a "power
             likelihood", e.g. to discount evidence from strongly
             autocorrelated 60 Hz frames counted as independent), and
@@ -544,302 +572,3 @@ def _use_numba(engine: str) -> bool:
     if engine == "numpy":
         return False
     raise InputError(f"engine: expected 'auto', 'numba' or 'numpy', got {engine!r}")
-
-
-def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
-    """log(sum(exp(a))) along ``axis``, -inf for empty mass, without warnings."""
-    m = np.max(a, axis=axis, keepdims=True)
-    m = np.where(m > -np.inf, m, 0.0)
-    s = np.sum(np.exp(a - m), axis=axis)
-    m = np.squeeze(m, axis=axis)
-    return np.where(s > 0, m + np.log(np.where(s > 0, s, 1.0)), -np.inf)
-
-
-# ---------------------------------------------------------------------------
-# numpy engine: dense recursions (the reference) and vectorised FFBS
-
-
-def _viterbi_dense(log_startprob, log_transmat, em):
-    """Dense Viterbi; ``em`` (T, N). Returns (log_prob, states)."""
-    T, N = em.shape
-    back = np.empty((T, N), dtype=np.int64)
-    delta = log_startprob + em[0]
-    cols = np.arange(N)
-    for t in range(1, T):
-        scores = delta[:, None] + log_transmat
-        back[t] = np.argmax(scores, axis=0)
-        delta = scores[back[t], cols] + em[t]
-    states = np.empty(T, dtype=np.int64)
-    states[-1] = int(np.argmax(delta))
-    for t in range(T - 1, 0, -1):
-        states[t - 1] = back[t, states[t]]
-    return float(delta[states[-1]]), states
-
-
-def _forward_dense(log_startprob, log_transmat, em):
-    """Dense log forward lattice, shape (T, N)."""
-    T, N = em.shape
-    alpha = np.empty((T, N))
-    alpha[0] = log_startprob + em[0]
-    for t in range(1, T):
-        alpha[t] = _logsumexp(alpha[t - 1][:, None] + log_transmat, axis=0) + em[t]
-    return alpha
-
-
-def _backward_dense(log_transmat, em):
-    """Dense log backward lattice, shape (T, N)."""
-    T, N = em.shape
-    beta = np.zeros((T, N))
-    for t in range(T - 2, -1, -1):
-        beta[t] = _logsumexp(log_transmat + (em[t + 1] + beta[t + 1])[None, :], axis=1)
-    return beta
-
-
-def _entry_log_mass(log_alpha, log_exit, gb):
-    """``log_entry[t, l]``: forward mass leaving frame t to enter model l at t + 1."""
-    exit_mass = _logsumexp(log_alpha + log_exit[None], axis=2)  # (T, K)
-    return _logsumexp(exit_mass[:, :, None] + gb[None], axis=1)
-
-
-def _categorical(logw: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse-CDF draw per row of ``logw`` (n, m) with uniforms ``u`` (n,).
-
-    The arithmetic (max shift, exp, sequential cumulative sum, ``u * total``)
-    is the same as :func:`_categorical_nb`, so both engines agree.
-    """
-    m = np.max(logw, axis=1, keepdims=True)
-    w = np.exp(logw - np.where(m > -np.inf, m, 0.0))
-    cum = np.cumsum(w, axis=1)
-    target = u * cum[:, -1]
-    above = cum > target[:, None]
-    idx = np.argmax(above, axis=1)
-    # u * total can round up to total: take the last state with weight.
-    none = ~above.any(axis=1)
-    if none.any():
-        idx[none] = w.shape[1] - 1 - np.argmax(w[none, ::-1] > 0, axis=1)
-    residual = np.where(idx > 0, target - np.take_along_axis(cum, np.maximum(idx - 1, 0)[:, None], 1)[:, 0], target)
-    chosen_w = np.take_along_axis(w, idx[:, None], 1)[:, 0]
-    return idx, residual / chosen_w
-
-
-def _ffbs_numpy(log_alpha, log_entry, log_start, log_trans, log_exit, gb, uniforms):
-    """Backward sampling, vectorised over the samples (see :func:`_ffbs_numba`)."""
-    n, T = uniforms.shape
-    _, K, S = log_alpha.shape
-    out = np.empty((n, T), dtype=np.int64)
-    if n == 0:
-        return out
-    z, _ = _categorical(np.broadcast_to(log_alpha[-1].reshape(1, -1), (n, K * S)), uniforms[:, -1])
-    out[:, -1] = z
-    for t in range(T - 2, -1, -1):
-        l, s2 = z // S, z % S
-        cand = np.empty((n, S + 1))
-        cand[:, :S] = log_alpha[t][l] + log_trans[l, :, s2]
-        cand[:, S] = log_entry[t, l] + log_start[l, s2]
-        idx, frac = _categorical(cand, uniforms[:, t])
-        z = l * S + idx
-        enter = idx == S
-        if enter.any():
-            # Which model and state the path left: weights alpha + exit + g log P(l | k).
-            base = log_alpha[t] + log_exit  # (K, S)
-            le = l[enter]
-            w = base[None] + gb[:, le].T[:, :, None]  # (n_enter, K, S)
-            k_s, _ = _categorical(w.reshape(le.size, K * S), frac[enter])
-            z[enter] = k_s
-        out[:, t] = z
-    return out
-
-
-# ---------------------------------------------------------------------------
-# numba engine: structured recursions, O(K S^2 + K^2) per frame
-
-if HAVE_NUMBA:
-
-    @numba.njit(cache=True)
-    def _lse(buf, n):
-        m = -np.inf
-        for i in range(n):
-            if buf[i] > m:
-                m = buf[i]
-        if m == -np.inf:
-            return -np.inf
-        acc = 0.0
-        for i in range(n):
-            acc += np.exp(buf[i] - m)
-        return m + np.log(acc)
-
-    @numba.njit(cache=True)
-    def _viterbi_numba(log_init, log_start, log_trans, log_exit, gb, em):
-        # The forward sweep keeps only the scores delta (T, K, S); back-pointers
-        # are recomputed for the T states of the path during backtracking, which
-        # keeps the O(K^2) entry step a branch-free (max, +) product.
-        T, K, S = em.shape
-        delta = np.empty((T, K, S))
-        exit_best = np.empty(K)
-        enter = np.empty(K)
-        for k in range(K):
-            for s in range(S):
-                delta[0, k, s] = log_init[k, s] + em[0, k, s]
-        for t in range(1, T):
-            for k in range(K):
-                best = -np.inf
-                for s in range(S):
-                    v = delta[t - 1, k, s] + log_exit[k, s]
-                    best = v if v > best else best
-                exit_best[k] = best
-            enter[:] = -np.inf
-            for k in range(K):
-                e = exit_best[k]
-                for l in range(K):
-                    v = e + gb[k, l]  # gb[l, l] = -inf
-                    enter[l] = v if v > enter[l] else enter[l]
-            for l in range(K):
-                for s2 in range(S):
-                    best = enter[l] + log_start[l, s2]
-                    for s in range(S):
-                        v = delta[t - 1, l, s] + log_trans[l, s, s2]
-                        best = v if v > best else best
-                    delta[t, l, s2] = best + em[t, l, s2]
-        best = -np.inf
-        last = 0
-        for k in range(K):
-            for s in range(S):
-                if delta[T - 1, k, s] > best:
-                    best = delta[T - 1, k, s]
-                    last = k * S + s
-        states = np.empty(T, dtype=np.int64)
-        states[T - 1] = last
-        for t in range(T - 1, 0, -1):
-            l = states[t] // S
-            s2 = states[t] % S
-            # Same sums as the sweep, so the winner is found again exactly;
-            # ties go to the within-model move, then to the lowest index.
-            top = -np.inf
-            arg = l * S
-            for s in range(S):
-                v = delta[t - 1, l, s] + log_trans[l, s, s2]
-                if v > top:
-                    top = v
-                    arg = l * S + s
-            for k in range(K):
-                if k == l:
-                    continue
-                for s in range(S):
-                    v = (delta[t - 1, k, s] + log_exit[k, s] + gb[k, l]) + log_start[l, s2]
-                    if v > top:
-                        top = v
-                        arg = k * S + s
-            states[t - 1] = arg
-        return best, states
-
-    @numba.njit(cache=True)
-    def _forward_numba(log_init, log_start, log_trans, log_exit, gb, em):
-        T, K, S = em.shape
-        alpha = np.empty((T, K, S))
-        entry = np.full((T, K), -np.inf)
-        exit_mass = np.empty(K)
-        buf = np.empty(max(K, S + 1))
-        for k in range(K):
-            for s in range(S):
-                alpha[0, k, s] = log_init[k, s] + em[0, k, s]
-        for t in range(1, T):
-            for k in range(K):
-                for s in range(S):
-                    buf[s] = alpha[t - 1, k, s] + log_exit[k, s]
-                exit_mass[k] = _lse(buf, S)
-            for l in range(K):
-                for k in range(K):
-                    buf[k] = exit_mass[k] + gb[k, l]  # gb[l, l] = -inf
-                ent = _lse(buf, K)
-                entry[t - 1, l] = ent
-                for s2 in range(S):
-                    for s in range(S):
-                        buf[s] = alpha[t - 1, l, s] + log_trans[l, s, s2]
-                    buf[S] = ent + log_start[l, s2]
-                    alpha[t, l, s2] = _lse(buf, S + 1) + em[t, l, s2]
-        return alpha, entry
-
-    @numba.njit(cache=True)
-    def _backward_numba(log_init, log_start, log_trans, log_exit, gb, em):
-        T, K, S = em.shape
-        beta = np.zeros((T, K, S))
-        phi = np.empty((K, S))
-        into = np.empty(K)
-        buf = np.empty(max(K, S + 1))
-        for t in range(T - 2, -1, -1):
-            for l in range(K):
-                for s2 in range(S):
-                    phi[l, s2] = em[t + 1, l, s2] + beta[t + 1, l, s2]
-                    buf[s2] = log_start[l, s2] + phi[l, s2]
-                into[l] = _lse(buf, S)
-            for k in range(K):
-                for l in range(K):
-                    buf[l] = gb[k, l] + into[l]
-                out = _lse(buf, K)
-                for s in range(S):
-                    for s2 in range(S):
-                        buf[s2] = log_trans[k, s, s2] + phi[k, s2]
-                    buf[S] = log_exit[k, s] + out
-                    beta[t, k, s] = _lse(buf, S + 1)
-        return beta
-
-    @numba.njit(cache=True)
-    def _categorical_nb(buf, n, u, w):
-        """Inverse-CDF draw from log weights buf[:n]; returns (index, residual fraction)."""
-        m = -np.inf
-        for i in range(n):
-            if buf[i] > m:
-                m = buf[i]
-        shift = m if m > -np.inf else 0.0
-        total = 0.0
-        for i in range(n):
-            w[i] = np.exp(buf[i] - shift)
-            total += w[i]
-        target = u * total
-        cum = 0.0
-        for i in range(n):
-            prev = cum
-            cum += w[i]
-            if cum > target:
-                return i, (target - prev) / w[i]
-        for i in range(n - 1, -1, -1):  # u * total rounded up to total
-            if w[i] > 0:
-                prev = 0.0
-                for j in range(i):
-                    prev += w[j]
-                return i, (target - prev) / w[i]
-        return n - 1, 0.0
-
-    @numba.njit(cache=True)
-    def _ffbs_numba(log_alpha, log_entry, log_start, log_trans, log_exit, gb, uniforms):
-        n, T = uniforms.shape
-        _, K, S = log_alpha.shape
-        out = np.empty((n, T), dtype=np.int64)
-        buf = np.empty(K * S + S + 1)
-        w = np.empty(K * S + S + 1)
-        for i in range(n):
-            for k in range(K):
-                for s in range(S):
-                    buf[k * S + s] = log_alpha[T - 1, k, s]
-            z, _ = _categorical_nb(buf, K * S, uniforms[i, T - 1], w)
-            out[i, T - 1] = z
-            for t in range(T - 2, -1, -1):
-                l = z // S
-                s2 = z % S
-                # Predecessor of (l, s2): a state of l, or "entered l" (last slot).
-                for s in range(S):
-                    buf[s] = log_alpha[t, l, s] + log_trans[l, s, s2]
-                buf[S] = log_entry[t, l] + log_start[l, s2]
-                idx, frac = _categorical_nb(buf, S + 1, uniforms[i, t], w)
-                if idx < S:
-                    z = l * S + idx
-                else:
-                    for k in range(K):
-                        for s in range(S):
-                            buf[k * S + s] = (log_alpha[t, k, s] + log_exit[k, s]) + gb[k, l]
-                    z, _ = _categorical_nb(buf, K * S, frac, w)
-                out[i, t] = z
-        return out
-
-else:  # pragma: no cover
-    _viterbi_numba = _forward_numba = _backward_numba = _ffbs_numba = None

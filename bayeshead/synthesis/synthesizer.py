@@ -38,12 +38,11 @@ from bayeshead.models.cluster_hmm import ClusterHMMSet
 from bayeshead.models.composite import CompositeHMM, upsample_path
 from bayeshead.models.segments import group_label_sequences, group_segments, labels_to_prosody_rate, segment_labels
 from bayeshead.models.vq import LBGQuantizer
+from bayeshead.synthesis._options import KEY_STEP, _check_alpha  # KEY_STEP also re-exported from here
 from bayeshead.synthesis.trajectory import Trajectory, synthesize_trajectory
 
 DEFAULT_ALPHA = 0.5
 """Default noise attenuation of eq. 6 (see the module docstring)."""
-KEY_STEP = 20
-"""Key-point spacing in 120 Hz frames: 6 key-points per second."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -77,13 +76,6 @@ class Synthesis:
     @property
     def duration(self) -> float:
         return self.angles.shape[0] / MOTION_RATE
-
-
-def _check_alpha(alpha) -> float:
-    a = float(alpha)
-    if not np.isfinite(a) or a < 0:
-        raise InputError(f"alpha: expected a finite number >= 0, got {alpha!r}")
-    return a
 
 
 class HeadMotionSynthesizer:
@@ -250,7 +242,7 @@ class HeadMotionSynthesizer:
         return name
 
     def composite(self, emotion) -> CompositeHMM:
-        """The composite HMM of one emotion (DESIGN.md §5.5), in float64."""
+        """The composite HMM of one emotion (docs/method/model.md), in float64."""
         e = self._emotion(emotion)
         if e not in self._composites:
             i = self.hmms_.emotion_index(e)
