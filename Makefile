@@ -9,13 +9,16 @@ TORCH_SPEC ?= torch==2.13.0
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 PYTEST_ARGS ?=
 DEMO_OUT ?= demo_output
+DOCS_OUT ?= build/docs/html
+SPHINXOPTS ?=
 
-.PHONY: setup demo test test-fast bench clean help
+.PHONY: setup demo test test-fast bench docs clean help
 
 help:
 	@echo "make demo   - set up .venv and run the demo on the shipped synthetic corpus"
 	@echo "make test   - set up .venv and run the whole test suite"
 	@echo "make bench  - run the benchmark suite"
+	@echo "make docs   - build the HTML documentation into $(DOCS_OUT) (executes the notebooks)"
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -39,6 +42,11 @@ test-fast: setup
 
 bench: setup
 	$(BIN)/python benchmarks/run.py
+
+# The source directory is the repository root (docs/conf.py says why); warnings are errors.
+docs: setup
+	$(BIN)/sphinx-build -W --keep-going -c docs -b html $(SPHINXOPTS) . $(DOCS_OUT)
+	@echo "documentation: $(DOCS_OUT)/index.html"
 
 clean:
 	rm -rf $(VENV) $(DEMO_OUT) .pytest_cache build *.egg-info

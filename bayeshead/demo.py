@@ -97,47 +97,55 @@ def _fit_stage(corpus, folder: Path, seed: int):
     )
 
 
-DEMO_CHAINS = {"n_walkers": 32, "n_steps": 500}
-
-
 def _calibrate_stage(model, corpus, folder: Path, seed: int):
     import warnings
 
     from bayeshead.bayes.calibration import CalibrationWarning, calibrate
     from bayeshead.bayes.plots import plot_calibration
 
-    w, n = DEMO_CHAINS["n_walkers"], DEMO_CHAINS["n_steps"]
-    _say(
-        f"[demo] calibrate alpha and the gains per emotion with emcee: SHORT chains for the demo "
-        f"({w} walkers x {n} steps; `bayeshead calibrate` defaults to 2000 steps)"
-    )
-    with warnings.catch_warnings(record=True) as caught:  # short chains: diagnostics go into the report
+    # The command's default chains (32 walkers x 2000 steps): shorter ones saved ~40 s but
+    # failed R-hat <= 1.01 for most parameters, which is not what a first report should show.
+    _say("[demo] calibrate alpha and the gains per emotion with emcee (the defaults of `bayeshead calibrate`)")
+    with warnings.catch_warnings(record=True) as caught:  # diagnostics: one line in the report, below
         warnings.simplefilter("always", CalibrationWarning)
-        cal = calibrate(model, corpus, n_walkers=w, n_steps=n, rng=seed)
+        cal = calibrate(model, corpus, rng=seed)
     for c in caught:
         if not issubclass(c.category, CalibrationWarning):
             warnings.warn_explicit(c.message, c.category, c.filename, c.lineno)
     cal.to_netcdf(folder / "model" / "calibration.nc", model_id=model.model_id_)
     (folder / "calibration.json").write_text(json.dumps(cal.to_json_dict(), indent=2, allow_nan=False) + "\n")
     plot_calibration(cal, folder / "calibration.png")
-    text = cal.format()
+    text = "\n".join(ln for ln in cal.format().splitlines() if not ln.startswith("warning: "))
     print(text)
-    note = (
-        f"Short chains for the demo ({w} walkers x {n} steps, {cal.n_burn} burn-in); "
-        f"`bayeshead calibrate MODEL CORPUS` runs 2000 steps by default. "
-        + ("Diagnostics that the short run misses are listed at the end of the table." if cal.warnings else
-           "Every R-hat <= 1.01 and ESS >= 400 even so.")
-    )
+    diagnostics = _diagnostics_line(cal)
+    if cal.warnings:
+        _say(f"bayeshead: warning: {diagnostics}")
+    w, n = cal.idata.posterior.sizes["chain"], cal.n_steps
     return cal, (
-        f"## Calibration posterior (emcee, Bayesian synthetic likelihood)\n\n{note}\n\n```\n{text}\n```\n\n"
+        f"## Calibration posterior (emcee, Bayesian synthetic likelihood)\n\n"
+        f"{w} walkers x {n} steps ({cal.n_burn} burn-in). {diagnostics}\n\n```\n{text}\n```\n\n"
         f"![calibration](calibration.png)\n\nStored with the model as `model/calibration.nc` (arviz InferenceData); "
         f"JSON: `calibration.json`\n"
     )
 
 
+def _diagnostics_line(cal) -> str:
+    """The chains' convergence in one line: passed, or how far off and what to run instead."""
+    from bayeshead.bayes.calibration import ESS_MIN, RHAT_MAX
+
+    rows = [r for e in cal.summary().values() for r in e.values()]
+    rhat, ess = max(r["r_hat"] for r in rows), min(r["ess_bulk"] for r in rows)
+    if not cal.warnings:
+        return f"Diagnostics pass: every R-hat <= {RHAT_MAX} (max {rhat:.3f}), bulk ESS >= {ESS_MIN} (min {ess:.0f})."
+    return (
+        f"{len(cal.warnings)} convergence checks fail (max R-hat {rhat:.3f}, min bulk ESS {ess:.0f}; "
+        f"wanted <= {RHAT_MAX} and >= {ESS_MIN}): run `bayeshead calibrate` with more --steps."
+    )
+
+
 def _evaluate_stage(model, corpus, folder: Path, seed: int) -> str:
     from bayeshead.evaluation.evaluate import evaluate
-    from bayeshead.evaluation.plots import plot_evaluation
+    from bayeshead.evaluation.plots import plot_evaluation, plot_protocol
 
     _say("[demo] evaluate on the held-out sentences")
     ev = evaluate(model, corpus, rng=seed)
@@ -147,7 +155,12 @@ def _evaluate_stage(model, corpus, folder: Path, seed: int) -> str:
     u = corpus[ev.held_out[0]]
     syn = model.synthesize(u.prosody, u.emotion, speaker=u.speaker, n_frames=u.motion.shape[0], rng=seed)
     plot_evaluation(ev, folder / "evaluation.png", synthesis=syn, original=u.motion)
-    return f"## Evaluation (held-out sentences)\n\n```\n{text}\n```\n\n![evaluation](evaluation.png)\n\nJSON: `evaluation.json`\n"
+    plot_protocol(ev.protocol, folder / "metrics.png")
+    return (
+        f"## Evaluation (held-out sentences)\n\nThe model against the baselines on every metric of the protocol "
+        f"(`docs/method/evaluation.md`): mean ± SE over the held-out sentences.\n\n![metrics](metrics.png)\n\n"
+        f"```\n{text}\n```\n\n![evaluation](evaluation.png)\n\nJSON: `evaluation.json`\n"
+    )
 
 
 def _synth_stage(model, corpus, folder: Path, seed: int, n_takes: int = 5, calibration=None) -> str:
@@ -163,9 +176,8 @@ def _synth_stage(model, corpus, folder: Path, seed: int, n_takes: int = 5, calib
         + ("alpha and gains drawn from the calibration posterior, " if calibration is not None else "")
         + "fresh noise) with their 90 % pointwise band.",
         "",
-        "| utterance | emotion | seconds | diversity (deg) | files |",
-        "|---|---|---|---|---|",
     ]
+    figures, rows = [], ["| utterance | emotion | seconds | diversity (deg) | files |", "|---|---|---|---|---|"]
     for e in model.emotions_:
         for u in [v for v in held if v.emotion == e][:1]:
             n = u.motion.shape[0]
@@ -177,7 +189,7 @@ def _synth_stage(model, corpus, folder: Path, seed: int, n_takes: int = 5, calib
             plot_synthesis(syn, out / "synthesis.png", original=u.motion)
             plot_takes(takes, out / "takes.png", original=u.motion)
             rel = out.relative_to(folder).as_posix()
-            lines.append(
+            rows.append(
                 f"| {u.utterance_id} | {e} | {syn.duration:.2f} | {takes.diversity():.2f} | "
                 f"`{rel}/` take_0..{n_takes - 1}.csv/.bvh, map_0.csv/.bvh, synthesis.png, takes.png |"
             )
@@ -186,9 +198,10 @@ def _synth_stage(model, corpus, folder: Path, seed: int, n_takes: int = 5, calib
 
                 render_preview(syn.angles, out / "preview.gif", title=f"{u.utterance_id} ({e})")
                 render_strip(syn.angles, out / "preview_strip.png")
-                lines.insert(6, f"![takes]({rel}/takes.png)\n\n![preview]({rel}/preview.gif)\n")
+                figures += [f"![takes]({rel}/takes.png)", "", f"![preview]({rel}/preview.gif)", ""]
     _say(f"[demo] synthesized the MAP take and {n_takes} posterior takes of one held-out sentence per emotion into takes/")
-    return "\n".join(lines) + "\n"
+    # the pictures before the table: a Markdown table is only a table when its rows follow its header
+    return "\n".join(lines + figures + rows) + "\n"
 
 
 def _check_stage(model, corpus, folder: Path, seed: int) -> str:

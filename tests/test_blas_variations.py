@@ -8,7 +8,9 @@ or with the stored regression reference) is run here once more in a fresh
 interpreter under each setting below, so that an assertion that only holds
 for this machine's kernel fails here rather than on the next machine:
 
-- ``OMP_NUM_THREADS`` = 1 and 2 (OpenBLAS, numba and torch read it);
+- ``OMP_NUM_THREADS`` = 1 and 2 (OpenBLAS, numba and torch read it; 2 is
+  skipped where it is the machine's own default, as on a 2-core machine:
+  the main test run is then that variation);
 - ``OPENBLAS_CORETYPE`` = Haswell and Prescott (x86-64 only; numpy's wheels
   bundle a DYNAMIC_ARCH OpenBLAS that honours it). Prescott is the oldest
   SSE3 kernel, Haswell the AVX2 one: two different kernels on any current
@@ -47,6 +49,12 @@ PROBE = (
 )
 
 
+def _default_blas_threads() -> int:
+    from threadpoolctl import threadpool_info
+
+    return max(i["num_threads"] for i in threadpool_info() if i.get("internal_api") == "openblas")
+
+
 def _env(settings: dict) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_")}
     for key in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "OPENBLAS_CORETYPE", "OPENBLAS_L2_SIZE"):
@@ -62,6 +70,8 @@ def test_reproducibility_tests_pass_under(name):
     if "OPENBLAS_CORETYPE" in settings and not X86:
         pytest.skip(f"OPENBLAS_CORETYPE={settings['OPENBLAS_CORETYPE']} names an x86-64 kernel; this is {platform.machine()}")
     env = _env(settings)
+    if name == "2-threads" and _default_blas_threads() == 2:
+        pytest.skip("this machine's own default is 2 BLAS threads: the main test run is this variation")
     probe = subprocess.run([sys.executable, "-c", PROBE], env=env, capture_output=True, text=True, timeout=120)
     assert probe.returncode == 0, probe.stderr
     libs = json.loads(probe.stdout)

@@ -1,7 +1,7 @@
 """Descriptive statistics of head motion and their comparison across emotions.
 
-The statistics of the paper's Table I (Busso et al. 2007, Sec. IV; DESIGN.md
-section 4), as plain functions of lists of per-sentence trajectories
+The statistics of the paper's Table I (Busso et al. 2007, Sec. IV;
+docs/method/analysis.md), as plain functions of lists of per-sentence trajectories
 ``(T_u, 3)`` of Euler angles in degrees (pitch, yaw, roll) at 120 Hz. They
 apply to recorded and synthesized motion alike.
 

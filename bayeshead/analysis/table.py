@@ -7,7 +7,7 @@ motion coefficient and mean range of each angle, the velocity magnitude
 per-sentence statistic, a one-way ANOVA with Tukey HSD pairs.
 
 JSON schema (``TableOne.to_json_dict()``, ``schema = "bayeshead.table_one/1"``)
------------------------------------------------------------------------------
+-------------------------------------------------------------------------------
 NaN (and anything undefined) is ``null``. Angle triples are ordered
 ``"angles": ["pitch", "yaw", "roll"]``; angles in degrees, velocities in deg/s,
 rates as fractions in [0, 1]::

@@ -1,4 +1,4 @@
-"""Posterior predictive checks of the cluster-transition model (DESIGN.md section 6a).
+"""Posterior predictive checks of the cluster-transition model (docs/method/bayes.md).
 
 For each emotion, draw ``(theta, pi)`` (transition matrix, first-cluster
 distribution) from the :class:`~bayeshead.bayes.transitions.TransitionPosterior`,

@@ -1,4 +1,4 @@
-"""Dirichlet posteriors of the per-emotion cluster transitions (DESIGN.md section 6a).
+"""Dirichlet posteriors of the per-emotion cluster transitions (docs/method/bayes.md).
 
 Row ``k`` of the bigram of emotion ``e`` is a categorical distribution over
 the next cluster ``l != k``. With a symmetric Dirichlet(beta) prior on every

@@ -1,4 +1,4 @@
-"""Head pose from 3-D facial markers (paper Sec. III, DESIGN.md section 2).
+"""Head pose from 3-D facial markers (paper Sec. III; docs/method/data.md).
 
 Per frame, the markers and the neutral reference are translated so that the
 nose marker is the origin, and the rotation ``R_t`` that best maps the
@@ -30,7 +30,7 @@ Missing data
   ``interpolated`` and counted in a :class:`MarkerWarning`.
 
 Marker CSV layout (:func:`read_marker_csv`, :func:`write_marker_csv`)
---------------------------------------------------------------------
+---------------------------------------------------------------------
 One header row, then one row per frame::
 
     time,nose_x,nose_y,nose_z,chin_x,chin_y,chin_z,...

@@ -1,4 +1,4 @@
-"""Per-speaker z-normalisation of prosodic features (DESIGN.md section 3).
+"""Per-speaker z-normalisation of prosodic features (docs/method/data.md).
 
 Features are z-normalised per speaker before modelling; the statistics are
 stored in the model (:meth:`ProsodyStats.to_dict`). Speech from a speaker the

@@ -1,6 +1,6 @@
 """Prosody from audio: F0 (Praat) and RMS energy on the 60 Hz grid.
 
-Pipeline (DESIGN.md section 3):
+Pipeline (docs/method/data.md):
 
 1. F0 with Praat through parselmouth: *To Pitch (ac)* with the standard
    settings, time step 1/120 s (twice the grid rate), then *Smooth*

@@ -2,13 +2,13 @@
 
 Head rotation is given by three Euler angles in **degrees**, in this order:
 
-========  ==========================  ==========================================
-name      axis                        motion
-========  ==========================  ==========================================
-pitch     x (lateral, ear to ear)     nod
-yaw       y (vertical, up)            turn left / right
-roll      z (frontal, out of the face) tilt toward a shoulder
-========  ==========================  ==========================================
+========  ============================  ========================================
+name      axis                          motion
+========  ============================  ========================================
+pitch     x (lateral, ear to ear)       nod
+yaw       y (vertical, up)              turn left / right
+roll      z (frontal, out of the face)  tilt toward a shoulder
+========  ============================  ========================================
 
 The rotation matrix is the **intrinsic** product
 

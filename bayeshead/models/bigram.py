@@ -1,4 +1,4 @@
-"""Bigram prior over cluster sequences, per emotion (paper Sec. V-A; DESIGN.md section 5.4).
+"""Bigram prior over cluster sequences, per emotion (paper Sec. V-A; docs/method/model.md).
 
 From the segment-label sequences of the training utterances of emotion ``e``:
 

@@ -1,4 +1,4 @@
-"""Per-emotion, per-cluster left-to-right GMM-HMMs (paper Sec. V-A; DESIGN.md section 5.3).
+"""Per-emotion, per-cluster left-to-right GMM-HMMs (paper Sec. V-A; docs/method/model.md).
 
 For every emotion ``e`` and head-pose cluster ``k`` an HMM ``lambda_{e,k}``
 models the prosody of the segments labelled ``k``: left-to-right, ``S`` states

@@ -1,4 +1,4 @@
-"""Segmentation of utterances by head-pose cluster (DESIGN.md section 5.2).
+"""Segmentation of utterances by head-pose cluster (docs/method/model.md).
 
 The per-frame cluster labels of the head motion (120 Hz) are brought to the
 prosody rate (60 Hz) and cut each utterance into runs of constant label. Each

@@ -1,4 +1,4 @@
-"""LBG vector quantisation of head poses (paper Sec. V; DESIGN.md section 5.1).
+"""LBG vector quantisation of head poses (paper Sec. V; docs/method/model.md).
 
 The Linde-Buzo-Gray algorithm grows a codebook by binary splitting: start from
 the mean of all frames, perturb a codeword into two (``c + delta`` and

@@ -7,7 +7,7 @@ sign-continuous so that ``q_i . q_{i+1} >= 0``)::
     slerp(p, q, u) = p (p^-1 q)^u,
 
 with ``u = (t - t_i) / (t_{i+1} - t_i)`` from the actual key times and the
-inner control points (Shoemake 1987; DESIGN.md section 5.9)::
+inner control points (Shoemake 1987; docs/method/trajectory.md)::
 
     s_i = q_i exp( -( log(q_i^-1 q_{i+1}) + log(q_i^-1 q_{i-1}) ) / 4 ),
     a_i = s_i,  b_i = s_{i+1},  s_0 = q_0,  s_n = q_n.

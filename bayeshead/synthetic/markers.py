@@ -6,7 +6,7 @@ toward the speaker's left ear, so that the package's rotation convention
 (:mod:`bayeshead.geometry.rotations`: pitch about x, yaw about y, roll about
 z) applies directly: a marker ``v`` is at ``R(pitch, yaw, roll) @ v + p_t``
 in the world, ``p_t`` the head translation. Index 0 is the nose tip, the
-marker the pose estimation centres on (DESIGN.md section 2).
+marker the pose estimation centres on (docs/method/data.md).
 """
 from __future__ import annotations
 

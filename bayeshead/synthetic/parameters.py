@@ -10,7 +10,7 @@ is estimated from data; it is the truth the analysis and the models are
 checked against.
 
 :data:`EMOTION_PARAMETERS` holds the process parameters per emotion,
-:data:`DESIGN_TARGETS` the corpus statistics (DESIGN.md section 4) they were
+:data:`DESIGN_TARGETS` the corpus statistics (docs/method/analysis.md) they were
 calibrated to and :data:`GENERATOR_TARGETS` the statistics the process
 actually produces in the long run (the ground truth to test against). The
 neutral motion coefficient and range come from the published corpus
@@ -163,7 +163,7 @@ class EmotionParameters:
 
 @dataclasses.dataclass(frozen=True)
 class DesignTargets:
-    """What the calibration of one emotion aimed at (DESIGN.md section 4).
+    """What the calibration of one emotion aimed at (docs/method/analysis.md).
 
     Attributes
     ----------
@@ -341,7 +341,7 @@ EMOTION_PARAMETERS = MappingProxyType(
 """Generating parameters per emotion (reference speaker ``spk00``)."""
 
 PAPER_NEUTRAL = DesignTargets(0.7, (3.3, 0.9, 0.8), (9.5, 2.3, 2.3), 1.0)
-"""Published neutral statistics (second-hand, DESIGN.md section 4)."""
+"""Published neutral statistics (second-hand, docs/method/analysis.md)."""
 
 DESIGN_TARGETS = MappingProxyType(
     {
