@@ -82,8 +82,9 @@ print(f"{len(train)} training and {len(test)} held-out utterances")
 #
 # The paper's model: an LBG codebook of head poses (K = 16 clusters), one
 # left-to-right HMM per emotion and cluster on the prosody, a bigram between
-# clusters per emotion. `max_iter=20` keeps the notebook quick (the default
-# is 100).
+# clusters per emotion; with the default `method="regression"` also the
+# decoder's insertion term and the pose regression on the prosody.
+# `max_iter=20` keeps the notebook quick (the default is 100).
 
 # %%
 model = HeadMotionSynthesizer(max_iter=20, rng=SEED).fit(train)

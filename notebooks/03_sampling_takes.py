@@ -175,8 +175,9 @@ display(pd.DataFrame(
 # paths come from `P(c) p(O | c)^(1 / temperature)`. Above 1 the bigram and
 # the durations weigh more and the takes spread out; below 1 the paths
 # concentrate on those that fit the prosody best. `mode="map"` is the
-# paper's output: the Viterbi path for every take, which then differ only by
-# the colored noise.
+# deterministic output: the Viterbi path (and the base pose of
+# `model.synthesize`) for every take, which then differ only by the colored
+# noise.
 #
 # For a few held-out sentences per emotion, 8 takes at each temperature:
 # diversity (mean pairwise RMS distance between the takes of a sentence) and
@@ -236,8 +237,8 @@ plt.show()
 # The cluster paths behind the takes (one row per take, colour = cluster).
 # MAP takes share one path; posterior takes agree where the speech is
 # unambiguous and differ elsewhere. The MAP take with one draw is exactly
-# the paper's deterministic synthesizer (`model.synthesize`), bit for bit
-# for the same seed.
+# the deterministic synthesizer (`model.synthesize`), bit for bit for the
+# same seed.
 
 # %%
 u = utt["anger"]

@@ -56,3 +56,31 @@ def _quiet_arviz_future_warning():
         warnings.filterwarnings("ignore", category=FutureWarning, module="arviz")
         warnings.filterwarnings("ignore", message=".*arviz.*", category=FutureWarning)
         yield
+
+
+# Fitted synthesizers on the shipped corpus (the held-out split every test uses), fitted once per
+# session: each fit takes several seconds and nothing a test does changes a fitted model.
+@pytest.fixture(scope="session")
+def demo_split():
+    """(corpus, train, test) of the shipped synthetic corpus, split by sentence (0.25, rng 0)."""
+    from bayeshead.demo import load_demo_corpus
+
+    corpus = load_demo_corpus()[0]
+    train, test = corpus.split(test_fraction=0.25, rng=0)
+    return corpus, train, test
+
+
+@pytest.fixture(scope="session")
+def demo_model(demo_split):
+    """The default synthesizer (method="regression") fitted on the training split."""
+    from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
+
+    return HeadMotionSynthesizer(rng=0).fit(demo_split[1])
+
+
+@pytest.fixture(scope="session")
+def demo_paper_model(demo_split):
+    """The paper's method (method="paper") fitted on the training split."""
+    from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
+
+    return HeadMotionSynthesizer(method="paper", rng=0).fit(demo_split[1])

@@ -159,6 +159,34 @@ def test_fit_synth_evaluate_check(model_dir, tmp_path, capsys):
     assert "log Bayes factor" in capsys.readouterr().out
 
 
+def test_fit_method_is_stored_and_synth_uses_it(model_dir, tmp_path):
+    """fit --method paper|regression lands in model.json; synth follows the model's method (one MAP take is
+    the model's synthesize() at the same seed, to the CSV's precision)."""
+    from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
+    from bayeshead.synthetic import generate_corpus
+
+    assert json.loads((model_dir / "model.json").read_text())["settings"]["method"] == "regression"  # the default
+    corpus_path = tmp_path / "c.nc"
+    save_corpus(generate_corpus(n_sentences=3, rng=5), corpus_path)
+    u = load_corpus(corpus_path)[2]
+    outputs = {}
+    for method in ("paper", "regression"):
+        d = tmp_path / method
+        assert main(["fit", str(corpus_path), "-o", str(d), "--method", method, "--clusters", "4", "--test-fraction", "0"]) == 0
+        assert json.loads((d / "model.json").read_text())["settings"]["method"] == method
+        out = tmp_path / f"out_{method}"
+        assert main(["synth", str(d), "--corpus", str(corpus_path), "--utterance", u.utterance_id, "--no-plot", "-o", str(out)]) == 0
+        got = np.loadtxt(out / "take_0.csv", delimiter=",", skiprows=1)[:, 1:]
+        model = HeadMotionSynthesizer.load(d)
+        assert model.method == method
+        ref = model.synthesize(u.prosody, u.emotion, speaker=u.speaker, n_frames=u.motion.shape[0], rng=0).angles
+        np.testing.assert_allclose(got, ref, atol=1e-5)
+        outputs[method] = got
+    assert np.abs(outputs["paper"] - outputs["regression"]).max() > 0.1
+    r = run_cli("fit", corpus_path, "-o", tmp_path / "bad", "--method", "speech")
+    assert r.returncode == 2 and "--method" in r.stderr
+
+
 def test_synth_from_wav(model_dir, tmp_path):
     from scipy.io import wavfile
 

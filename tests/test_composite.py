@@ -15,6 +15,7 @@ from scipy import stats
 
 from bayeshead._errors import InputError
 from bayeshead.models.composite import HAVE_NUMBA, CompositeHMM, upsample_path
+from bayeshead.models.insertion import fit_insertion, segments_per_second
 
 hb = pytest.importorskip("hmmlearn.base")
 
@@ -32,7 +33,7 @@ def _log(p):
     return out
 
 
-def random_model(rng, K, S, *, grammar_scale=1.0, left_to_right=True, min_prob=0.0):
+def random_model(rng, K, S, *, grammar_scale=1.0, left_to_right=True, min_prob=0.0, insertion=0.0):
     """A random composite; left-to-right models exit only from their last state."""
     start = np.zeros((K, S))
     trans = np.zeros((K, S, S))
@@ -57,7 +58,7 @@ def random_model(rng, K, S, *, grammar_scale=1.0, left_to_right=True, min_prob=0
     init = rng.dirichlet(np.ones(K)) + min_prob
     return CompositeHMM(
         _log(init / init.sum()), _log(start), _log(trans), _log(exit_), _log(bigram),
-        grammar_scale=grammar_scale,
+        grammar_scale=grammar_scale, insertion=insertion,
     )
 
 
@@ -84,7 +85,12 @@ def hmmlearn_twin(model):
 
 
 def path_log_weight(model, em, path):
-    """Log weight of one flat-state path, summed from the structured parameters."""
+    """Log weight of one flat-state path, summed from the structured parameters.
+
+    Written from the definition, not from the decoder's code: the grammar
+    scale multiplies each bigram term and the insertion is added once per
+    cluster change.
+    """
     S = model.n_sub_states
     k, s = divmod(int(path[0]), S)
     w = model.log_initial[k] + model.log_start[k, s] + em[0, k, s]
@@ -95,7 +101,7 @@ def path_log_weight(model, em, path):
         elif model.log_bigram[k, l] == -np.inf:
             return -np.inf
         else:
-            w += model.log_exit[k, s] + model.grammar_scale * model.log_bigram[k, l] + model.log_start[l, s2]
+            w += model.log_exit[k, s] + model.grammar_scale * model.log_bigram[k, l] + model.insertion + model.log_start[l, s2]
         w += em[t, l, s2]
         k, s = l, s2
     return w
@@ -219,13 +225,22 @@ def test_viterbi_with_grammar_scale_matches_hmmlearn_kernel(g, engine, rng):
     np.testing.assert_allclose(r.log_prob, log_prob, rtol=1e-8)
 
 
-@pytest.mark.parametrize("g, left_to_right", [(1.0, True), (1.0, False), (3.0, False)])
+@pytest.mark.parametrize(
+    "g, left_to_right, insertion",
+    [(1.0, True, 0.0), (1.0, False, 0.0), (3.0, False, 0.0), (1.0, True, 1.5), (0.5, False, -2.0), (2.0, True, 4.0)],
+)
 @pytest.mark.parametrize("engine", ENGINES)
-def test_against_brute_force_enumeration(g, left_to_right, engine, rng):
+def test_against_brute_force_enumeration(g, left_to_right, insertion, engine, rng):
     K, S, T = 2, 2, 5
-    m = random_model(rng, K, S, grammar_scale=g, left_to_right=left_to_right)
+    if insertion:  # three clusters, so that the insertion meets a real choice of successor
+        K, T = 3, 4
+    m = random_model(rng, K, S, grammar_scale=g, left_to_right=left_to_right, insertion=insertion)
     em = random_emissions(rng, T, K, S, scale=1.0)
     paths, w = all_paths_log_weight(m, em)
+    # the dense matrix carries exactly the weights of the definition, insertion included
+    w_def = np.array([path_log_weight(m, em, p) for p in paths])
+    np.testing.assert_array_equal(np.isfinite(w), np.isfinite(w_def))
+    np.testing.assert_allclose(w[np.isfinite(w)], w_def[np.isfinite(w_def)], rtol=1e-12)
     best = int(np.argmax(w))
     r = m.viterbi(em, engine=engine)
     np.testing.assert_array_equal(r.states, paths[best])
@@ -249,6 +264,74 @@ def test_numba_and_numpy_paths_agree(rng):
         a, b = m.viterbi(em, engine="numba"), m.viterbi(em, engine="numpy")
         np.testing.assert_array_equal(a.states, b.states)
         np.testing.assert_allclose(a.log_prob, b.log_prob, rtol=1e-12)
+
+
+@pytest.mark.parametrize("insertion", [-3.0, 2.5])
+def test_engines_agree_with_an_insertion_term(insertion, rng):
+    if not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    for K, S in [(16, 2), (5, 3)]:
+        m = random_model(rng, K, S, insertion=insertion, left_to_right=bool(rng.integers(2)))
+        em = random_emissions(rng, 400, K, S)
+        a, b = m.viterbi(em, engine="numba"), m.viterbi(em, engine="numpy")
+        np.testing.assert_array_equal(a.states, b.states)
+        np.testing.assert_allclose(a.log_prob, b.log_prob, rtol=1e-12)
+        np.testing.assert_allclose(path_log_weight(m, em, a.states), a.log_prob, rtol=1e-10)
+        fa, fb = m.forward_backward(em, engine="numba"), m.forward_backward(em, engine="numpy")
+        np.testing.assert_allclose(fa.log_likelihood, fb.log_likelihood, rtol=1e-12)
+        np.testing.assert_allclose(fa.state_posteriors, fb.state_posteriors, atol=1e-10)
+        np.testing.assert_array_equal(m.sample(em, 20, rng=3, engine="numba"), m.sample(em, 20, rng=3, engine="numpy"))
+
+
+def _n_changes(clusters):
+    return int(np.count_nonzero(np.diff(np.asarray(clusters), axis=-1)))
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_insertion_moves_segment_counts_in_its_direction(engine, rng):
+    """Viterbi: the number of cluster changes is non-decreasing in the insertion (a theorem: see
+    bayeshead.models.insertion) and differs between the end points of the grid. The posterior
+    expected number of changes grows strictly; so do the changes of sampled paths (paired over
+    draws from the same uniforms: mean difference > 3 SE)."""
+    K, S, T = 6, 2, 600
+    base = random_model(rng, K, S)
+    em = random_emissions(rng, T, K, S, scale=1.0)
+    grid = [-6.0, -2.0, 0.0, 2.0, 6.0]
+    models = [dataclasses.replace(base, insertion=p) for p in grid]
+    counts = [_n_changes(m.viterbi(em, engine=engine).clusters) for m in models]
+    expected = [_expected_changes(m, em) for m in models]
+    assert all(a <= b for a, b in zip(counts, counts[1:])), counts
+    assert counts[0] < counts[-1], counts
+    assert all(a < b for a, b in zip(expected, expected[1:])), expected
+    lo, hi = models[1], models[3]
+    draws_lo, draws_hi = (m.sample(em, 200, rng=5, engine=engine) // S for m in (lo, hi))
+    diffs = np.array([_n_changes(b) - _n_changes(a) for a, b in zip(draws_lo, draws_hi)])
+    assert diffs.mean() > 3 * diffs.std(ddof=1) / np.sqrt(diffs.size)
+
+
+def _expected_changes(m, em):
+    """E[number of cluster changes | O] = sum_t (1 - P(c_t == c_{t+1})), from pairwise marginals.
+
+    P(c_t = c_{t+1} = k) needs the joint of two frames; with the dense lattices it is
+    sum over within-model moves of alpha_t(k, s) trans[k, s, s'] e_{t+1}(k, s') beta_{t+1}(k, s') / Z.
+    """
+    from bayeshead.models._composite_kernels import _backward_dense, _forward_dense, _logsumexp
+
+    T, K, S = em.shape
+    log_start, log_trans = m.dense()
+    flat = em.reshape(T, -1)
+    la = _forward_dense(log_start, log_trans, flat).reshape(T, K, S)
+    lb = _backward_dense(log_trans, flat).reshape(T, K, S)
+    log_z = _logsumexp(la[-1].ravel(), axis=0)
+    stay = la[:-1, :, :, None] + m.log_transmat[None] + (em[1:] + lb[1:])[:, :, None, :]
+    p_stay = np.exp(_logsumexp(stay.reshape(T - 1, -1), axis=1) - log_z)
+    return float(np.sum(1.0 - p_stay))
+
+
+@pytest.mark.parametrize("p", [np.nan, np.inf, -np.inf, True, "1", None])
+def test_bad_insertion(p, rng):
+    with pytest.raises(InputError, match="insertion: expected a finite log weight"):
+        CompositeHMM(**_parts(rng), insertion=p)
 
 
 def test_single_frame(rng):
@@ -515,6 +598,43 @@ def test_bad_engine(rng):
     m = random_model(rng, 3, 2)
     with pytest.raises(InputError, match="engine"):
         m.viterbi(np.zeros((3, 3, 2)), engine="cuda")
+
+
+# ---------------------------------------------------------------------------
+# the insertion fitted to a segment rate
+
+
+def _mean_rate(m, ems, p):
+    return np.mean([segments_per_second(dataclasses.replace(m, insertion=p).viterbi(em).clusters) for em in ems])
+
+
+def test_fit_insertion_brackets_the_target_rate(rng):
+    """The fitted insertion p sits where the (step) function rate(p) crosses the target:
+    rate(p - d) < target <= rate(p + d) for d above the bisection's resolution (50 / 2^20)."""
+    m = random_model(rng, 6, 2)
+    ems = [random_emissions(rng, int(rng.integers(200, 400)), 6, 2, scale=1.0) for _ in range(5)]
+    r0 = _mean_rate(m, ems, 0.0)
+    for target in (1.6 * r0, 0.6 * r0):
+        fit = fit_insertion(m, ems, target)
+        assert (fit.insertion > 0) == (target > r0)
+        assert _mean_rate(m, ems, fit.insertion - 1e-3) < target <= _mean_rate(m, ems, fit.insertion + 1e-3)
+        assert fit.rate == _mean_rate(m, ems, fit.insertion) and fit.target_rate == target
+    # beyond what the interval reaches: its nearer end
+    assert fit_insertion(m, ems, 1e-3, bounds=(-1.0, 1.0)).insertion == -1.0
+    assert fit_insertion(m, ems, 1e3, bounds=(-1.0, 1.0)).insertion == 1.0
+    assert segments_per_second([1, 1, 2, 2, 2, 1], rate=6.0) == 3.0
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [({"target_rate": 0.0}, "target_rate"), ({"target_rate": np.nan}, "target_rate"), ({"bounds": (1.0, -1.0)}, "bounds"),
+     ({"n_iter": 0}, "n_iter"), ({"log_emissions": []}, "log_emissions")],
+)
+def test_fit_insertion_bad_arguments(kwargs, match, rng):
+    m = random_model(rng, 3, 2)
+    args = {"log_emissions": [random_emissions(rng, 50, 3, 2)], "target_rate": 5.0, **kwargs}
+    with pytest.raises(InputError, match=match):
+        fit_insertion(m, args.pop("log_emissions"), args.pop("target_rate"), **args)
 
 
 # ---------------------------------------------------------------------------

@@ -368,7 +368,7 @@ BAD_MODELS = {
     ),
     "version": (
         lambda fx, d: edit_model_json(fx, d, lambda m: m.update(format_version=99)),
-        r"m/model\.json: model format version 99; this bayeshead reads version 1",
+        r"m/model\.json: model format version 99; this bayeshead reads versions 1, 2",
     ),
     "json_not_utf8": (
         lambda fx, d: (lambda m: put(m / "model.json", b'{"a": "\xff"}') and m)(copy_model(fx, d)),

@@ -4,25 +4,50 @@ import pytest
 
 from bayeshead import InputError
 from bayeshead.bayes.sampler import sample_takes
-from bayeshead.demo import load_demo_corpus
-from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
+from bayeshead.models.composite import upsample_path
+from bayeshead.models.pose_regression import upsample_poses
+from bayeshead.synthesis.trajectory import synthesize_pose_trajectory
 
 
 @pytest.fixture(scope="module")
-def setup():
-    corpus = load_demo_corpus()[0]
-    train, test = corpus.split(test_fraction=0.25, rng=0)
-    return HeadMotionSynthesizer(rng=0).fit(train), train, test
+def setup(demo_model, demo_split):
+    """The default method ("regression") on the shipped corpus's training split."""
+    _, train, test = demo_split
+    return demo_model, train, test
 
 
 @pytest.mark.reproducibility
-def test_map_single_take_reproduces_synthesize(setup):
+@pytest.mark.parametrize("method", ["regression", "paper"])
+def test_map_single_take_reproduces_synthesize(method, setup, demo_paper_model):
     model, _, test = setup
-    u = test[0]
-    syn = model.synthesize(u.prosody, u.emotion, n_frames=u.motion.shape[0], rng=11)
-    takes = sample_takes(model, u.prosody, u.emotion, 1, rng=11, mode="map", n_frames=u.motion.shape[0])
-    assert takes.angles.shape == (1,) + u.motion.shape
-    assert takes.angles[0].tobytes() == syn.angles.tobytes()
+    model = model if method == "regression" else demo_paper_model
+    for u in test[:3]:
+        syn = model.synthesize(u.prosody, u.emotion, n_frames=u.motion.shape[0], rng=11)
+        takes = sample_takes(model, u.prosody, u.emotion, 1, rng=11, mode="map", n_frames=u.motion.shape[0])
+        assert takes.angles.shape == (1,) + u.motion.shape
+        assert takes.angles[0].tobytes() == syn.angles.tobytes()
+
+
+@pytest.mark.parametrize("method", ["regression", "paper"])
+def test_a_posterior_take_is_the_base_pose_along_its_sampled_path(method, setup, demo_paper_model):
+    """Without noise, take i is the SQUAD of E[pose | prosody, c_t] (regression) or mu_{c_t} (paper) along
+    its own FFBS path c, at the model's key-point spacing; and the paths are the composite's draws."""
+    model, _, test = setup
+    model = model if method == "regression" else demo_paper_model
+    u = test[4]
+    takes = model.sample(u.prosody, u.emotion, 4, rng=2, alpha=0.0, mode="posterior")
+    n = takes.angles.shape[1]
+    for angles, c60 in zip(takes.angles, takes.clusters_60):
+        y60 = model.cluster_poses(u.prosody, u.emotion, c60)
+        if method == "paper":
+            np.testing.assert_array_equal(y60, model.means_[c60])
+        ref = synthesize_pose_trajectory(upsample_poses(y60, n), upsample_path(c60, n), model.covariances_, alpha=0.0,
+                                         step=model.key_step_)
+        assert angles.tobytes() == ref.angles.tobytes()
+    em = model.emission_log_likelihood(u.prosody, u.emotion)
+    comp = model.composite(u.emotion)
+    draws = comp.sample(em, 4, rng=np.random.default_rng(2)) // comp.n_sub_states
+    np.testing.assert_array_equal(takes.clusters_60, draws)
 
 
 @pytest.mark.reproducibility

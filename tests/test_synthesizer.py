@@ -1,25 +1,31 @@
 """The end-to-end synthesizer: fit, decode, synthesize, save/load, evaluate."""
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.special import logsumexp
 
 from bayeshead import BayesheadError, FileFormatError, InputError
-from bayeshead.demo import load_demo_corpus
 from bayeshead.evaluation.evaluate import evaluate, kldr_per_cluster
-from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
+from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer, model_summary
 
 
 @pytest.fixture(scope="module")
-def corpus():
-    return load_demo_corpus()[0]
+def corpus(demo_split):
+    return demo_split[0]
 
 
 @pytest.fixture(scope="module")
-def fitted(corpus):
-    train, _ = corpus.split(test_fraction=0.25, rng=0)
-    return HeadMotionSynthesizer(rng=0).fit(train)
+def fitted(demo_model):
+    """The default method ("regression") on the training split of the shipped corpus."""
+    return demo_model
+
+
+@pytest.fixture(scope="module")
+def paper(demo_paper_model):
+    """method="paper" on the same split."""
+    return demo_paper_model
 
 
 def test_unfitted_model_is_a_clear_error():
@@ -49,15 +55,20 @@ def test_decoding_stays_on_the_emotions_support(fitted, corpus):
 
 
 @pytest.mark.reproducibility
-def test_save_load_bit_identical(fitted, corpus, tmp_path):
-    fitted.save(tmp_path / "m")
+@pytest.mark.parametrize("which", ["fitted", "paper"])
+def test_save_load_bit_identical(which, corpus, tmp_path, request):
+    model = request.getfixturevalue(which)
+    model.save(tmp_path / "m")
     back = HeadMotionSynthesizer.load(tmp_path / "m")
-    u = corpus[-1]
-    a = fitted.synthesize(u.prosody, u.emotion, rng=7).angles
-    b = back.synthesize(u.prosody, u.emotion, rng=7).angles
-    assert a.tobytes() == b.tobytes()
+    assert back.method == model.method and back.key_step_ == model.key_step_ and back.insertion_ == model.insertion_
+    for u in (corpus[-1], corpus[3]):
+        a = model.synthesize(u.prosody, u.emotion, rng=7)
+        b = back.synthesize(u.prosody, u.emotion, rng=7)
+        assert a.angles.tobytes() == b.angles.tobytes() and a.trajectory.mean_path.tobytes() == b.trajectory.mean_path.tobytes()
+        a, b = (m.sample(u.prosody, u.emotion, 3, rng=8) for m in (model, back))
+        assert a.angles.tobytes() == b.angles.tobytes()
     with pytest.raises(InputError, match="not empty"):
-        fitted.save(tmp_path / "m")
+        model.save(tmp_path / "m")
 
 
 def test_model_from_another_version_is_refused(fitted, tmp_path):
@@ -74,13 +85,178 @@ def test_model_from_another_version_is_refused(fitted, tmp_path):
     ("n_states", 3, "settings.n_states is 3, the HMM arrays have 2"),
     ("alpha", -1.0, "settings.alpha"),
     ("grammar_scale", "big", "settings.grammar_scale"),
+    ("method", "bogus", "settings.method: expected one of 'regression', 'paper', got 'bogus'"),
+    ("method", "paper", None),  # a regression model relabelled: loads, but is the paper's method on its arrays
+    ("key_step", 0, "settings.key_step: expected None"),
+    ("insertion", "sometimes", "settings.insertion: expected 'auto'"),
+    ("window", 3, "do not describe the pose regression arrays"),
+    ("lam_cluster", 1.0, "do not describe the pose regression arrays"),
 ])
 def test_hand_edited_settings_are_refused_on_load(fitted, key, value, match):
     meta, arrays = fitted.to_arrays()
     meta = json.loads(json.dumps(meta))
     meta["settings"][key] = value
+    if match is None:
+        assert HeadMotionSynthesizer.from_arrays(meta, arrays).method == value
+        return
     with pytest.raises(FileFormatError, match=match):
         HeadMotionSynthesizer.from_arrays(meta, arrays)
+
+
+def test_a_regression_model_without_its_arrays_or_method_is_refused(fitted):
+    meta, arrays = fitted.to_arrays()
+    with pytest.raises(FileFormatError, match="pose regression arrays: missing"):
+        HeadMotionSynthesizer.from_arrays(meta, {k: v for k, v in arrays.items() if not k.startswith("pose_")})
+    meta = json.loads(json.dumps(meta))
+    del meta["settings"]["method"]
+    with pytest.raises(FileFormatError, match="settings.method is missing"):
+        HeadMotionSynthesizer.from_arrays(meta, arrays)
+
+
+@pytest.mark.reproducibility
+def test_a_model_saved_before_the_methods_loads_as_the_paper_method(paper, corpus, tmp_path):
+    """Format version 1: no method, insertion, key step or regression settings, no per-emotion arrays."""
+    from bayeshead.models.store import write_model_dir
+
+    meta, arrays = paper.to_arrays()
+    for name in ("method", "insertion", "key_step", "window", "lam_global", "lam_cluster", "min_cluster_frames"):
+        del meta["settings"][name]
+    arrays = {k: v for k, v in arrays.items() if k not in ("insertion", "segment_rate", "decoded_segment_rate")}
+    (tmp_path / "old").mkdir()
+    write_model_dir(tmp_path / "old", meta, arrays)
+    path = tmp_path / "old" / "model.json"
+    path.write_text(path.read_text().replace('"format_version": 2', '"format_version": 1'))
+    old = HeadMotionSynthesizer.load(tmp_path / "old")
+    assert old.method == "paper" and old.key_step_ == 20 and set(old.insertion_.values()) == {0.0}
+    assert old.segment_rate_ == {} and "segments/s" not in model_summary(old)
+    for u in (corpus[2], corpus[-2]):
+        a = old.synthesize(u.prosody, u.emotion, rng=4).angles
+        assert a.tobytes() == paper.synthesize(u.prosody, u.emotion, rng=4).angles.tobytes()
+    # the same folder with version 2 lacks the method: refused, not guessed
+    path.write_text(path.read_text().replace('"format_version": 1', '"format_version": 2'))
+    with pytest.raises(FileFormatError, match="settings.method is missing"):
+        HeadMotionSynthesizer.load(tmp_path / "old")
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"method": "speech"}, "method: expected one of 'regression', 'paper', got 'speech'"),
+    ({"method": None}, "method: expected one of"),
+    ({"insertion": "manual"}, "insertion: expected 'auto', None .* got 'manual'"),
+    ({"insertion": np.nan}, "insertion: expected .* got nan"),
+    ({"insertion": True}, "insertion: expected .* got True"),
+    ({"key_step": 0}, r"key_step: expected None \(the method's default\) or an integer >= 1 .* got 0"),
+    ({"key_step": 2.5}, "key_step: .* got 2.5"),
+    ({"window": -1}, "window: expected an integer >= 0 .* got -1"),
+    ({"lam_global": 0.0}, r"lam_global: expected a finite ridge penalty > 0, got 0\.0"),
+    ({"lam_cluster": np.inf}, "lam_cluster: expected a finite ridge penalty > 0, got inf"),
+    ({"min_cluster_frames": 0}, "min_cluster_frames: expected an integer >= 1 .* got 0"),
+    ({"alpha": -0.5}, "alpha"),
+])
+def test_bad_options_are_rejected_before_any_work(kwargs, match, corpus):
+    with pytest.raises(InputError, match=match):
+        HeadMotionSynthesizer(**kwargs).fit(corpus)
+
+
+def test_method_settings_and_model_summary(fitted, paper):
+    assert fitted.method == "regression" and fitted.key_step_ == 10 and hasattr(fitted, "pose_regression_")
+    assert paper.method == "paper" and paper.key_step_ == 20 and not hasattr(paper, "pose_regression_")
+    assert set(paper.insertion_.values()) == {0.0} and all(v > 0 for v in fitted.insertion_.values())
+    assert "method='regression'" in repr(fitted) and "insertion +" in model_summary(fitted)
+    syn = fitted.synthesize(np.zeros((100, 6)) + np.arange(6), "neutral", rng=0)
+    np.testing.assert_array_equal(syn.trajectory.key_frames[:3], [0, 10, 20])
+
+
+def test_insertion_gives_the_recordings_segment_rate_on_the_training_sentences(fitted, paper):
+    """The bisection's target: the mean Viterbi segments per second on the training sentences equal the
+    recordings' codebook rate within 2 % (a rate changes in steps of one segment of one sentence, about
+    0.3 % of the mean). The paper's decoder, without the insertion term, has far fewer segments."""
+    for e in fitted.emotions_:
+        assert fitted.decoded_segment_rate_[e] == pytest.approx(fitted.segment_rate_[e], rel=0.02)
+        assert paper.segment_rate_[e] == fitted.segment_rate_[e]  # same codebook, same training sentences
+        assert paper.decoded_segment_rate_[e] < 0.75 * paper.segment_rate_[e]
+
+
+def test_the_base_pose_is_the_posterior_weighted_regression(fitted, corpus):
+    """method="regression": Y (60 Hz) = sum_k gamma_tk E[y | x_t, k], held over each pair of 120 Hz frames;
+    alpha = 0 gives the SQUAD of Y's key frames; the noise is coloured by the Viterbi path."""
+    from bayeshead.synthesis.squad import _squad_euler
+
+    u = corpus[7]
+    syn = fitted.synthesize(u.prosody, u.emotion, speaker=u.speaker, alpha=0.0, rng=0)
+    z = fitted.normalize_prosody(u.prosody, speaker=u.speaker)
+    comp = fitted.composite(u.emotion)
+    gamma = comp.forward_backward(fitted.hmms_.emission_log_likelihood(z, u.emotion)).cluster_posteriors
+    per = fitted.pose_regression_.predict(z, u.emotion)
+    y60 = np.sum(gamma[:, :, None] * per, axis=1)
+    np.testing.assert_allclose(syn.trajectory.mean_path[::2], y60, rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(syn.trajectory.mean_path[1::2], syn.trajectory.mean_path[::2])
+    kf = syn.trajectory.key_frames
+    np.testing.assert_allclose(
+        syn.angles, _squad_euler(syn.trajectory.mean_path[kf], kf, syn.angles.shape[0], time_weighted=True), atol=1e-12
+    )
+    np.testing.assert_array_equal(syn.clusters_60, fitted.decode(u.prosody, u.emotion, speaker=u.speaker).clusters)
+    base = fitted.base_trajectory(u.prosody, u.emotion, speaker=u.speaker)
+    assert base.poses.tobytes() == syn.trajectory.mean_path.tobytes()
+
+
+def _fit_length(prosody, n):
+    """Cut or tile (from the start) a prosody track to n frames (as the evaluation does)."""
+    return np.concatenate([prosody] * -(-n // prosody.shape[0]))[:n]
+
+
+def test_the_default_follows_the_speech_by_a_margin(fitted, paper, corpus):
+    """Held-out sentences of the shipped corpus: CCA(recorded, synthesized) of the default method
+    against the same model driven by the next held-out sentence of the emotion (mismatched prosody),
+    paired per sentence. Pooled, the mean paired difference must exceed 0.1 and 3 standard errors;
+    per emotion, 3 standard errors (one-sided, each about 0.1 % false alarm). The paper's method on
+    the same sentences and noise streams is lower than the default by more than 3 SE (measured:
+    +0.18 to +0.32 per emotion for the default, +0.02 to +0.17 for the paper's)."""
+    from bayeshead._random import spawn
+    from bayeshead.analysis.cca import first_canonical_correlation as cca
+
+    held = [u for u in corpus if u.utterance_id not in set(fitted.train_ids_)]
+    streams = spawn(np.random.default_rng(0), 2 * len(held))
+    gap, better = {}, []
+    for j, u in enumerate(held):
+        peers = [v for v in held if v.emotion == u.emotion]
+        other = peers[(peers.index(u) + 1) % len(peers)]
+        n = u.motion.shape[0]
+        mism_prosody = _fit_length(other.prosody, u.prosody.shape[0])
+        own = fitted.synthesize(u.prosody, u.emotion, speaker=u.speaker, n_frames=n, rng=streams[2 * j])
+        mism = fitted.synthesize(mism_prosody, u.emotion, speaker=other.speaker, n_frames=n, rng=streams[2 * j + 1])
+        old = paper.synthesize(u.prosody, u.emotion, speaker=u.speaker, n_frames=n, rng=streams[2 * j])
+        c = cca(u.motion, own.angles)
+        gap.setdefault(u.emotion, []).append(c - cca(u.motion, mism.angles))
+        better.append(c - cca(u.motion, old.angles))
+
+    def mean_se(d):
+        d = np.asarray(d)
+        return d.mean(), d.std(ddof=1) / np.sqrt(d.size)
+
+    pooled, se = mean_se(np.concatenate(list(gap.values())))
+    assert pooled > max(0.1, 3 * se), (pooled, se)
+    for e, d in gap.items():
+        m, s = mean_se(d)
+        assert m > 3 * s, (e, m, s)
+    m, s = mean_se(better)
+    assert m > 3 * s, (m, s)
+
+
+@pytest.mark.reproducibility
+def test_the_paper_method_is_unchanged(paper, demo_split):
+    """Against outputs of the code before the methods existed (tests/regression/paper_reference.npz,
+    made by make_paper_reference.py; bit-identical on the machine that made it). The tolerance allows
+    another machine's last-bit differences (float32 HMM parameters, BLAS), not a change of the method."""
+    ref = np.load(Path(__file__).parent / "regression" / "paper_reference.npz", allow_pickle=False)
+    _, _, test = demo_split
+    for j in ref["sentences"]:
+        u = test[int(j)]
+        syn = paper.synthesize(u.prosody, u.emotion, speaker=u.speaker, n_frames=u.motion.shape[0], rng=3)
+        np.testing.assert_array_equal(syn.clusters_60, ref[f"clusters_{j}"])
+        np.testing.assert_allclose(syn.angles, ref[f"angles_{j}"], rtol=0, atol=1e-6)
+        takes = paper.sample(u.prosody, u.emotion, 3, rng=5, speaker=u.speaker)
+        np.testing.assert_array_equal(takes.clusters_60, ref[f"takes_clusters_{j}"])
+        np.testing.assert_allclose(takes.angles, ref[f"takes_{j}"], rtol=0, atol=1e-6)
 
 
 def test_bad_inputs(fitted, corpus, tmp_path):
@@ -102,14 +278,17 @@ def test_bad_inputs(fitted, corpus, tmp_path):
         fitted.synthesize_wav(tmp_path / "silence.wav", "neutral")
 
 
-def test_input_shorter_than_one_keypoint_interval(fitted, corpus):
+def test_input_shorter_than_one_keypoint_interval(fitted, paper, corpus):
     u = corpus[0]
-    out = fitted.synthesize(u.prosody[:4], u.emotion, n_frames=7, rng=0)  # 7 frames < 20-frame key step
-    assert out.angles.shape == (7, 3) and np.all(np.isfinite(out.angles))
+    for model in (fitted, paper):  # 7 frames < the 10- and 20-frame key steps
+        out = model.synthesize(u.prosody[:4], u.emotion, n_frames=7, rng=0)
+        assert out.angles.shape == (7, 3) and np.all(np.isfinite(out.angles))
 
 
-def test_decoder_recovers_paths_simulated_from_the_model(fitted, rng):
+def test_decoder_recovers_paths_simulated_from_the_model(paper, rng):
     """Simulate cluster paths and prosody from a fitted emotion's composite HMM; Viterbi recovers them.
+
+    The paper's decoder (no insertion term), so that the dense chain simulated from is the model.
 
     Chance level is the frequency of the most common cluster; with N simulated
     frames the accuracy's standard error is at most 0.5/sqrt(N_eff), N_eff
@@ -117,9 +296,9 @@ def test_decoder_recovers_paths_simulated_from_the_model(fitted, rng):
     dependent). We require accuracy > chance + 5 SE.
     """
     e = "happiness"
-    comp = fitted.composite(e)
+    comp = paper.composite(e)
     log_start, log_trans = comp.dense()
-    h = fitted.hmms_
+    h = paper.hmms_
     i = h.emotion_index(e)
     k_n, s_n, m_n = h.weights_.shape[1:]
     truth, correct, n_seg = [], 0, 0

@@ -70,6 +70,8 @@ class _Task:
 
     emotion: str
     paths: tuple
+    poses: tuple | None
+    step: int
     observed: np.ndarray
     means: np.ndarray
     covariances: np.ndarray
@@ -92,8 +94,8 @@ def _run_task(task: _Task) -> EmotionPosterior:
     # (OpenBLAS may pick another kernel for another thread count).
     with single_thread_blas():
         sim = build_simulator(
-            task.paths, task.means, task.covariances, n_replicates=task.n_replicates, rng=gen,
-            alpha_max=task.prior.upper, surrogate=not task.exact,
+            task.paths, task.means, task.covariances, poses=task.poses, step=task.step,
+            n_replicates=task.n_replicates, rng=gen, alpha_max=task.prior.upper, surrogate=not task.exact,
         )
         post = sample_posterior(
             sim, task.observed, prior=task.prior, n_walkers=task.n_walkers, n_steps=task.n_steps, n_burn=task.n_burn,
@@ -124,7 +126,9 @@ def calibrate(
     Parameters
     ----------
     model : HeadMotionSynthesizer
-        Fitted. Its training sentences of each emotion are decoded once (MAP paths).
+        Fitted. Its training sentences of each emotion are decoded once (MAP
+        paths and the noise-free base poses the model synthesizes, with its
+        key-point spacing: :func:`~bayeshead.bayes.simulator.emotion_sentences`).
     corpus : Corpus
         Holds the training utterances (ids in ``model.train_ids_``).
     emotions : str or sequence of str, optional
@@ -189,7 +193,8 @@ def calibrate(
     for e in names:
         sents = emotion_sentences(model, corpus, e)
         tasks.append(_Task(
-            emotion=e, paths=sents.paths, observed=sents.observed_statistics(), means=np.asarray(model.means_),
+            emotion=e, paths=sents.paths, poses=sents.poses, step=sents.step, observed=sents.observed_statistics(),
+            means=np.asarray(model.means_),
             covariances=np.asarray(model.covariances_), prior=prior, n_replicates=n_rep, n_walkers=n_walkers,
             n_steps=n_steps, n_burn=n_burn, thin=thin, exact=bool(exact), progress=bool(progress),
             seed=seeds[EMOTIONS.index(e)],

@@ -17,6 +17,13 @@ prosody and the emotion. Each source of uncertainty can be switched on or off:
   take from the emcee calibration posterior (``calibration=``);
 - the colored noise: always fresh per take (alpha = 0 removes it).
 
+The base pose of a take follows the model's method: with
+``method="regression"`` the MAP take is the MMSE output of
+:meth:`HeadMotionSynthesizer.synthesize` and a posterior take is
+``E[pose | prosody window, c_t]`` along its sampled path ``c``; with
+``method="paper"`` both are the cluster means along the path. The noise is
+coloured by the path's cluster covariances in both.
+
 ``n_takes=1, mode="map"`` with no posteriors reproduces
 :meth:`HeadMotionSynthesizer.synthesize` bit for bit for the same seed.
 """
@@ -31,8 +38,9 @@ from bayeshead._random import as_generator
 from bayeshead.data.corpus import MOTION_RATE
 from bayeshead.geometry.rotations import ANGLE_NAMES
 from bayeshead.models.composite import CompositeHMM, upsample_path
-from bayeshead.synthesis._options import KEY_STEP, _check_alpha
-from bayeshead.synthesis.trajectory import apply_amplitude, synthesize_trajectory
+from bayeshead.models.pose_regression import upsample_poses
+from bayeshead.synthesis._options import _check_alpha
+from bayeshead.synthesis.trajectory import apply_amplitude, synthesize_pose_trajectory
 
 MODES = ("map", "posterior")
 
@@ -155,7 +163,8 @@ def sample_takes(
     rng : Generator, int or None
         Same seed, same takes, bit for bit.
     mode : {"map", "posterior"}
-        MAP cluster path for every take, or one FFBS draw per take.
+        MAP cluster path (and base pose, as :meth:`HeadMotionSynthesizer.synthesize`)
+        for every take, or one FFBS draw of the path per take.
     speaker : str, optional
         Training speaker whose normalisation to use.
     n_frames : int, optional
@@ -185,14 +194,14 @@ def sample_takes(
         raise InputError("gains: the calibration draws the gains; pass gains= or calibration=, not both")
     e = model._emotion(emotion)
     gen = as_generator(rng)
-    log_em = model.emission_log_likelihood(prosody, e, speaker=speaker)
+    z = model.normalize_prosody(prosody, speaker=speaker)
+    log_em = model.hmms_.emission_log_likelihood(z, e)
     t60 = log_em.shape[0]
-    t120 = 2 * t60 if n_frames is None else int(n_frames)
-    if t120 < 1 or abs(t120 - 2 * t60) > 2:
-        raise InputError(f"n_frames: {t120} does not match {t60} prosody frames (expected about {2 * t60})")
+    t120 = model._check_n_frames(n_frames, t60)
     comp = model.composite(e)
     if mode == "map":
-        paths = np.repeat(comp.viterbi(log_em).clusters[None], n, axis=0)
+        base = model._base(z, e, t120, log_em=log_em)
+        paths = np.repeat(base.clusters_60[None], n, axis=0)
     elif transitions is None:
         states = comp.sample(log_em, n, temperature=temperature, rng=gen)
         paths = states // comp.n_sub_states
@@ -212,12 +221,16 @@ def sample_takes(
         fixed = np.ones(3) if gains is None else _check_gains(gains)
         alphas, gains = np.full(n, a), np.repeat(fixed[None], n, axis=0)
     path120 = np.stack([upsample_path(p, t120) for p in paths])
+    if mode == "map":  # the MAP base of every take is synthesize()'s
+        poses = np.broadcast_to(base.poses, (n, t120, 3))
+    else:
+        poses = upsample_poses(model._cluster_poses(z, e, paths), t120)
     noise = gen.standard_normal((n, t120, 3))
     angles = np.empty((n, t120, 3))
     for a_val in np.unique(alphas):  # one batched trajectory call per distinct alpha
         idx = np.flatnonzero(alphas == a_val)
-        traj = synthesize_trajectory(
-            path120[idx], model.means_, model.covariances_, alpha=float(a_val), step=KEY_STEP, standard_normal=noise[idx]
+        traj = synthesize_pose_trajectory(
+            poses[idx], path120[idx], model.covariances_, alpha=float(a_val), step=model.key_step_, standard_normal=noise[idx]
         )
         angles[idx] = traj.angles
     if calibration is not None or np.any(gains != 1.0):

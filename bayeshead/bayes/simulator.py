@@ -1,18 +1,22 @@
-"""Vectorised simulator of one emotion's corpus statistics (DESIGN.md §6b, §4).
+"""Vectorised simulator of one emotion's corpus statistics (docs/method/bayes.md).
 
 The calibration of ``theta = (alpha, a_pitch, a_yaw, a_roll)`` compares the
 Sec. 4 statistics of an emotion's training sentences with those of R
 synthesized replicates of the same sentences. This module is the simulator:
 set up once per emotion, then evaluated for batches of ``theta``.
 
-Setup (:func:`build_simulator`): the MAP cluster path of every sentence is
-fixed (decoded once, :func:`emotion_sentences`), and the standard normals of
-the colored noise are drawn once, ``E_u`` of shape ``(R, T_u, 3)`` per
-sentence (common random numbers, so the statistics are smooth in ``theta``).
-A replicate ``r`` of sentence ``u`` is then the true pipeline of
-:func:`bayeshead.synthesis.trajectory.synthesize_trajectory`: colored noise
-``alpha L_c E_{u,r}`` at every frame, key-points, SQUAD, Euler angles, and the
-gains about the sentence mean, ``X' = m + a (X - m)``
+Setup (:func:`build_simulator`): the MAP cluster path and the noise-free
+base pose path ``Y_u`` of every sentence are fixed (decoded once by the
+model, :func:`emotion_sentences`: the cluster means along the path for
+``method="paper"``, the MMSE output of the pose regression for
+``method="regression"``, exactly what the model synthesizes), and the
+standard normals of the colored noise are drawn once, ``E_u`` of shape
+``(R, T_u, 3)`` per sentence (common random numbers, so the statistics are
+smooth in ``theta``). A replicate ``r`` of sentence ``u`` is then the true
+pipeline of :func:`bayeshead.synthesis.trajectory.synthesize_pose_trajectory`:
+``Y_u`` plus colored noise ``alpha L_c E_{u,r}`` (the path's cluster
+covariances) at every frame, key-points (the model's spacing), SQUAD, Euler
+angles, and the gains about the sentence mean, ``X' = m + a (X - m)``
 (:func:`~bayeshead.synthesis.trajectory.apply_amplitude`). There are **three
 gains**, one per angle: the corpus statistics are per angle, and a shared
 gain is the special case ``a_pitch = a_yaw = a_roll``.
@@ -77,7 +81,7 @@ from bayeshead.analysis.statistics import mean_range, motion_coefficient, veloci
 from bayeshead.data.corpus import MOTION_RATE
 from bayeshead.geometry.rotations import ANGLE_NAMES
 from bayeshead.synthesis.squad import DEFAULT_STEP as KEY_STEP
-from bayeshead.synthesis.trajectory import apply_amplitude, synthesize_trajectory
+from bayeshead.synthesis.trajectory import apply_amplitude, synthesize_pose_trajectory
 
 STATISTICS = tuple(f"motion_{a}" for a in ANGLE_NAMES) + tuple(f"range_{a}" for a in ANGLE_NAMES) + (
     "velocity_mean",
@@ -160,7 +164,7 @@ class _Accumulator:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class EmotionSentences:
-    """An emotion's training sentences with their decoded cluster paths.
+    """An emotion's training sentences with their decoded cluster paths and base poses.
 
     Attributes
     ----------
@@ -170,12 +174,20 @@ class EmotionSentences:
         MAP cluster path (Viterbi, at 60 Hz) brought to the sentence's 120 Hz length.
     motions : tuple of ndarray, each (T_u, 3)
         The recorded head motion in degrees.
+    poses : tuple of ndarray, each (T_u, 3), or None
+        The model's noise-free base pose path ``Y`` in degrees at 120 Hz
+        (:meth:`HeadMotionSynthesizer.base_trajectory`); None: the cluster
+        means along the paths.
+    step : int
+        The model's key-point spacing in frames.
     """
 
     emotion: str
     utterance_ids: tuple
     paths: tuple
     motions: tuple
+    poses: tuple | None = None
+    step: int = KEY_STEP
 
     def observed_statistics(self) -> np.ndarray:
         """The 8 statistics of the recorded motion, ``(8,)`` (:func:`corpus_statistics`)."""
@@ -199,8 +211,6 @@ def emotion_sentences(model, corpus, emotion) -> EmotionSentences:
         When the emotion has fewer than :data:`MIN_SENTENCES` training
         sentences in ``corpus``.
     """
-    from bayeshead.models.composite import upsample_path
-
     e = model._emotion(emotion)
     train = set(model.train_ids_)
     utts = [u for u in corpus if u.emotion == e and u.utterance_id in train]
@@ -212,15 +222,14 @@ def emotion_sentences(model, corpus, emotion) -> EmotionSentences:
     missing = [u.utterance_id for u in utts if not u.has_prosody]
     if missing:
         raise InputError(f"corpus: training utterance {missing[0]} has no prosody; cannot decode it")
-    paths = []
-    for u in utts:
-        dec = model.decode(u.prosody, e, speaker=u.speaker)
-        paths.append(upsample_path(dec.clusters, u.motion.shape[0]))
+    bases = [model.base_trajectory(u.prosody, e, speaker=u.speaker, n_frames=u.motion.shape[0]) for u in utts]
     return EmotionSentences(
         emotion=e,
         utterance_ids=tuple(u.utterance_id for u in utts),
-        paths=tuple(paths),
+        paths=tuple(b.clusters for b in bases),
         motions=tuple(np.asarray(u.motion, dtype=np.float64) for u in utts),
+        poses=tuple(b.poses for b in bases),
+        step=int(model.key_step_),
     )
 
 
@@ -276,7 +285,7 @@ class StatisticsSimulator:
     Attributes
     ----------
     paths : tuple of ndarray of int, each (T_u,)
-        Cluster path per sentence at 120 Hz (fixed).
+        Cluster path per sentence at 120 Hz (fixed): whose covariances colour the noise.
     means, covariances : ndarray (K, 3), (K, 3, 3)
         The codebook (degrees, degrees^2).
     standard_normals : tuple of ndarray, each (R, T_u, 3)
@@ -289,6 +298,9 @@ class StatisticsSimulator:
         Frame rate in Hz.
     tables : _Tables or None
         Surrogate tables (None: exact evaluation only).
+    poses : tuple of ndarray, each (T_u, 3), or None
+        The noise-free base pose path per sentence (degrees); None: the
+        cluster means along the paths, ``means[paths[u]]`` (the paper's).
     """
 
     paths: tuple
@@ -299,6 +311,13 @@ class StatisticsSimulator:
     step: int = KEY_STEP
     rate: float = MOTION_RATE
     tables: _Tables | None = None
+    poses: tuple | None = None
+
+    def base_poses(self) -> tuple:
+        """``Y_u`` per sentence, ``(T_u, 3)`` each: ``poses``, or the cluster means along the paths."""
+        if self.poses is not None:
+            return self.poses
+        return tuple(self.means[p] for p in self.paths)
 
     @property
     def n_replicates(self) -> int:
@@ -384,12 +403,12 @@ class StatisticsSimulator:
         """The true pipeline: ``(n, R or 1, 8)``."""
         acc = _Accumulator(self.rate)
         alpha, gains = th[:, 0], th[:, 1:]
-        for path, e in zip(self.paths, self.standard_normals):
+        for path, y, e in zip(self.paths, self.base_poses(), self.standard_normals):
             e = e[None] if idx is None else e[idx][:, None]  # (1, R, T, 3) or (n, 1, T, 3)
             # colored noise is linear in E: alpha L E = L (alpha E), so one call covers every alpha
             sn = alpha[:, None, None, None] * e
-            x = synthesize_trajectory(
-                np.broadcast_to(path, sn.shape[:-1]), self.means, self.covariances, alpha=1.0, step=self.step, standard_normal=sn
+            x = synthesize_pose_trajectory(
+                y, np.broadcast_to(path, sn.shape[:-1]), self.covariances, alpha=1.0, step=self.step, standard_normal=sn
             ).angles
             acc.add(apply_amplitude(x, gains[:, None, :]))
         return acc.statistics()
@@ -441,6 +460,7 @@ def build_simulator(
     means,
     covariances,
     *,
+    poses=None,
     n_replicates: int = 20,
     rng=None,
     alpha_max: float = 3.0,
@@ -456,11 +476,17 @@ def build_simulator(
     Parameters
     ----------
     paths : sequence of array_like of int, each (T_u,)
-        Cluster path per sentence at 120 Hz (:func:`emotion_sentences`).
+        Cluster path per sentence at 120 Hz (:func:`emotion_sentences`):
+        the noise of frame t is coloured by the covariance of ``paths[u][t]``.
     means : array_like, shape (K, 3)
-        Cluster means in degrees.
+        Cluster means in degrees: the base pose ``means[paths[u]]`` when
+        ``poses`` is not given (the paper's method).
     covariances : array_like, shape (K, 3, 3)
         Cluster covariances in degrees^2.
+    poses : sequence of array_like, each (T_u, 3), optional
+        The noise-free base pose path of each sentence in degrees
+        (:attr:`EmotionSentences.poses`: what the model synthesizes before
+        the noise); default ``means[paths[u]]``.
     n_replicates : int, default 20
         ``R``; at least :data:`MIN_REPLICATES` for the synthetic likelihood.
     rng : Generator, int, SeedSequence or None
@@ -493,6 +519,16 @@ def build_simulator(
             raise InputError(f"paths[{i}]: expected integer cluster labels of shape (T,) with T >= 2, got shape {p.shape} of dtype {p.dtype}")
     if isinstance(alpha_max, bool) or not isinstance(alpha_max, numbers.Real) or not (0 < alpha_max < np.inf):
         raise InputError(f"alpha_max: expected a finite positive upper end of the alpha domain, got {alpha_max!r}")
+    ylist = None
+    if poses is None and np.ndim(means) != 2:
+        raise InputError(f"means: expected cluster means of shape (K, 3) in degrees (or pass poses), got shape {np.shape(means)}")
+    if poses is not None:
+        ylist = [np.asarray(y, dtype=float) for y in poses]
+        if len(ylist) != len(plist):
+            raise InputError(f"poses: expected one base pose path per sentence ({len(plist)}), got {len(ylist)}")
+        for i, (y, p) in enumerate(zip(ylist, plist)):
+            if y.shape != (p.size, 3) or not np.all(np.isfinite(y)):
+                raise InputError(f"poses[{i}]: expected finite poses of shape ({p.size}, 3) in degrees (the path's frames), got shape {y.shape}")
     gen = as_generator(rng)
     normals = tuple(gen.standard_normal((n_rep, p.size, 3)) for p in plist)
     sim = StatisticsSimulator(
@@ -503,6 +539,7 @@ def build_simulator(
         alpha_max=float(alpha_max),
         step=_check_count(step, "step", 1),
         rate=float(rate),
+        poses=None if ylist is None else tuple(ylist),
     )
     if not surrogate:
         return sim
@@ -573,10 +610,10 @@ def _build_tables(sim: StatisticsSimulator, n_alpha: int, n_dir: int, n_grid: in
     acc = _Accumulator(sim.rate)
     vsum = np.zeros((n_alpha, n_rep, unit.shape[0]))
     range_sum = np.zeros((n_grid, n_rep, 3))
-    for path, e in zip(sim.paths, sim.standard_normals):
+    for path, y, e in zip(sim.paths, sim.base_poses(), sim.standard_normals):
         sn = alphas[:, None, None, None] * e[None]
-        x = synthesize_trajectory(
-            np.broadcast_to(path, sn.shape[:-1]), sim.means, sim.covariances, alpha=1.0, step=sim.step, standard_normal=sn
+        x = synthesize_pose_trajectory(
+            y, np.broadcast_to(path, sn.shape[:-1]), sim.covariances, alpha=1.0, step=sim.step, standard_normal=sn
         ).angles  # (J, R, T, 3)
         acc.add(x)
         d = np.diff(x, axis=-2) * sim.rate

@@ -199,6 +199,7 @@ def cmd_fit(args) -> int:
     t0 = time.perf_counter()
     model = HeadMotionSynthesizer(
         args.clusters,
+        method=args.method,
         n_states=args.states,
         n_mixtures=args.mixtures,
         covariance_type=args.covariance,
@@ -363,14 +364,30 @@ def cmd_evaluate(args) -> int:
 
     _check_new(args.json, args.force)
     _check_plot(args.plot, args.force)
+    _check_plot(args.plot_metrics, args.force)
+    if args.plot_metrics is not None:
+        from bayeshead._errors import InputError
+
+        if args.no_protocol:
+            raise InputError("--plot-metrics draws the protocol's metrics; it cannot be combined with --no-protocol")
+        if args.plot is not None and Path(args.plot).resolve() == Path(args.plot_metrics).resolve():
+            raise InputError(f"--plot-metrics: {args.plot_metrics} is also the --plot figure; give two different files")
     model = _load_model(args.model)
     corpus = load_corpus(args.corpus)
     with _naming(args.corpus):
-        ev = evaluate(model, corpus, alpha=args.alpha, rng=args.seed, held_out_only=not args.all)
+        ev = evaluate(
+            model, corpus, alpha=args.alpha, rng=args.seed, held_out_only=not args.all, protocol=not args.no_protocol,
+            n_takes=args.takes, bas_sigma=args.bas_sigma, n_bootstrap=args.bootstrap,
+        )
     print(ev.format())
     if args.json:
         _write_json(args.json, ev.to_json_dict(), force=args.force)
         _say(f"wrote {args.json}")
+    if args.plot_metrics:
+        from bayeshead.evaluation.plots import plot_protocol
+
+        plot_protocol(ev.protocol, args.plot_metrics)
+        _say(f"wrote {args.plot_metrics}")
     if args.plot:
         from bayeshead.evaluation.plots import plot_evaluation
 
@@ -534,6 +551,12 @@ def register(sub) -> None:
     p = sub.add_parser("fit", help="fit the synthesizer (codebook, HMMs, bigram) on a corpus")
     p.add_argument("corpus", type=Path)
     p.add_argument("-o", "--output", required=True, type=Path, help="model folder to write")
+    p.add_argument(
+        "--method", choices=("regression", "paper"), default="regression",
+        help="regression: the cluster posteriors weight a pose regression on the prosody, insertion term fitted "
+        "to the recordings' segment rate, 12 key-points/s (default); paper: Busso et al. 2007 as written "
+        "(cluster means on the Viterbi path, 6 key-points/s); stored in the model, synth uses it",
+    )
     p.add_argument("--clusters", type=T.bounded_int(1, 1024), default=16, metavar="K", help="codebook size (default 16)")
     p.add_argument("--states", type=T.bounded_int(1, 16), default=2, metavar="S", help="HMM states per cluster (default 2)")
     p.add_argument("--mixtures", type=T.bounded_int(1, 16), default=2, metavar="M", help="Gaussians per state (default 2)")
@@ -582,13 +605,24 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.set_defaults(func=cmd_synth)
 
-    p = sub.add_parser("evaluate", help="held-out evaluation: CCA vs baselines, KLDR between emotion HMMs")
+    p = sub.add_parser("evaluate", help="held-out evaluation: model vs baselines on CCA, BAS, FD, ...; KLDR between emotion HMMs")
     p.add_argument("model", type=Path)
     p.add_argument("corpus", type=Path)
     p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the results as JSON")
     p.add_argument("--plot", type=Path, default=None, metavar="OUT.png", help="write a figure (Table II, Fig. 4, Fig. 3)")
     p.add_argument("--alpha", type=T.nonneg_float, default=None, help="noise attenuation (default: the model's)")
     p.add_argument("--all", action="store_true", help="evaluate every utterance, not only those held out in fit")
+    p.add_argument(
+        "--plot-metrics", type=Path, default=None, metavar="OUT.png",
+        help="write a figure of the protocol's metrics per emotion, model against the baselines",
+    )
+    p.add_argument("--takes", type=T.bounded_int(1, 1000), default=5, metavar="N", help="posterior takes per sentence (default 5)")
+    p.add_argument("--bas-sigma", type=T.positive_float, default=0.1, metavar="S", help="Beat Align Score kernel width in seconds (default 0.1)")
+    p.add_argument(
+        "--bootstrap", type=T.bounded_int(0, 100000), default=200, metavar="N",
+        help="bootstrap resamples of the sentences for the SEs of pooled metrics (default 200; 0: no SE)",
+    )
+    p.add_argument("--no-protocol", action="store_true", help="only the CCA table, statistics and KLDR (no metrics, baselines or takes)")
     p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
     p.add_argument("--force", action="store_true", help="overwrite existing outputs")
     p.set_defaults(func=cmd_evaluate)

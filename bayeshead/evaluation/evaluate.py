@@ -17,6 +17,15 @@
   motion beside those of the originals.
 - The KL distance rate between the emotion HMMs of every cluster (Do 2003;
   :mod:`bayeshead.evaluation.kldr`), as emotion x emotion matrices (Fig. 4).
+- The evaluation protocol of DESIGN.md §9 (:mod:`bayeshead.evaluation.protocol`,
+  ``protocol=True``): the model, its posterior takes and six baselines scored
+  by CCA, Pearson r, Beat Align Score, Frechet distances, diversity, segment
+  rate and velocity/acceleration distributions, with standard errors and
+  paired differences. The three systems above are reused as they are, so
+  ``metrics.cca.model`` is ``cca_synth``, ``mismatched_prosody`` is
+  ``cca_baseline`` and ``random_walk`` is ``cca_walk`` (except for an emotion
+  with one held-out sentence, whose "other sentence" would be itself: the
+  protocol leaves those baselines out).
 
 JSON (:meth:`Evaluation.to_json_dict`)::
 
@@ -27,6 +36,16 @@ JSON (:meth:`Evaluation.to_json_dict`)::
                       "range": {...}, "velocity_mean": {...}, "velocity_std": {...}}},
      "kldr": {"emotions": [...], "clusters": {"0": [[...]], ...}, "mean": [[...]]},
      "alpha": float, "seed": int, "held_out": [ids]}
+
+and with the protocol, in every ``emotions.<e>``::
+
+    "metrics": {metric: {system: {"mean", "se", "n"}}},
+    "paired": {metric: {system: {"mean", "se", "n"}}}      # model - system
+
+plus a top-level ``"protocol"`` with the settings (systems, metrics, units,
+takes, BAS sigma, onset detector, bootstrap size, ridge penalties) and notes.
+Metric and system names, and which metric applies to which system:
+:mod:`bayeshead.evaluation.protocol`. Non-finite numbers are null.
 """
 from __future__ import annotations
 
@@ -39,7 +58,10 @@ from bayeshead._random import as_generator, spawn
 from bayeshead.analysis.cca import first_canonical_correlation
 from bayeshead.analysis.statistics import mean_range, motion_coefficient, velocity_stats
 from bayeshead.data.corpus import Corpus
+from bayeshead.evaluation import _checks as chk
 from bayeshead.evaluation.kldr import GaussianHMM, kldr_matrix
+from bayeshead.evaluation.metrics import DEFAULT_BAS_SIGMA
+from bayeshead.evaluation.protocol import DEFAULT_N_BOOTSTRAP, DEFAULT_N_TAKES, ProtocolResult, run_protocol
 from bayeshead.models.composite import upsample_path
 from bayeshead.synthesis.synthesizer import KEY_STEP, HeadMotionSynthesizer
 from bayeshead.synthesis.trajectory import synthesize_trajectory
@@ -70,6 +92,7 @@ class Evaluation:
     alpha: float
     seed: int
     held_out: tuple
+    protocol: ProtocolResult | None = None
 
     def to_json_dict(self) -> dict:
         out = {"schema": "bayeshead.evaluation/1", "emotions": {}}
@@ -88,6 +111,8 @@ class Evaluation:
                     "original": _to_json(r.stats_original[key]),
                     "synth": _to_json(r.stats_synth[key]),
                 }
+            if self.protocol is not None and e in self.protocol.emotions:
+                row.update(self.protocol.emotion_json(e))
             out["emotions"][e] = row
         out["kldr"] = {
             "emotions": list(self.kldr_emotions),
@@ -97,6 +122,8 @@ class Evaluation:
         out["alpha"] = self.alpha
         out["seed"] = self.seed
         out["held_out"] = list(self.held_out)
+        if self.protocol is not None:
+            out["protocol"] = self.protocol.settings_json()
         return out
 
     def format(self) -> str:
@@ -123,6 +150,8 @@ class Evaluation:
         mean = self.kldr.mean(axis=0)
         for i, e in enumerate(self.kldr_emotions):
             lines.append(f"{e:<11}" + "".join(f"{v:>11.3f}" for v in mean[i]))
+        if self.protocol is not None:
+            lines += ["", self.protocol.format()]
         return "\n".join(lines)
 
 
@@ -194,7 +223,17 @@ def _fit_length(prosody: np.ndarray, n: int) -> np.ndarray:
 
 
 def evaluate(
-    model: HeadMotionSynthesizer, corpus: Corpus, *, alpha: float | None = None, rng=0, held_out_only: bool = True
+    model: HeadMotionSynthesizer,
+    corpus: Corpus,
+    *,
+    alpha: float | None = None,
+    rng=0,
+    held_out_only: bool = True,
+    protocol: bool = True,
+    n_takes: int = DEFAULT_N_TAKES,
+    bas_sigma: float = DEFAULT_BAS_SIGMA,
+    n_bootstrap: int = DEFAULT_N_BOOTSTRAP,
+    synthesis_options=None,
 ) -> Evaluation:
     """Evaluate ``model`` on the utterances of ``corpus`` it was not fitted on.
 
@@ -202,13 +241,36 @@ def evaluate(
     ----------
     model : fitted HeadMotionSynthesizer
     corpus : Corpus (with prosody)
+        The training utterances it holds (``model.train_ids_``) fit the
+        protocol's ridge reference and still head.
     alpha : float, optional
         Noise attenuation (default: the model's).
     rng : int or Generator
         Seed of the noise and the baseline (one child stream per utterance).
+        The protocol draws from further child streams, so the other results
+        do not depend on ``protocol`` or its options.
     held_out_only : bool
         If False, evaluate on every utterance (e.g. a separate test corpus).
+    protocol : bool
+        Also run the evaluation protocol (:mod:`bayeshead.evaluation.protocol`);
+        the result is ``Evaluation.protocol``.
+    n_takes : int >= 1
+        Posterior takes per sentence of the protocol's ``takes`` system.
+    bas_sigma : float > 0
+        Beat Align Score kernel width (seconds).
+    n_bootstrap : int >= 0
+        Bootstrap resamples of the sentences for the SEs of the pooled metrics
+        (0: those SEs are null).
+    synthesis_options : mapping, optional
+        Extra keyword arguments for :meth:`HeadMotionSynthesizer.synthesize`
+        (the model and mismatched-prosody outputs) and
+        :meth:`HeadMotionSynthesizer.sample` (the protocol's takes), e.g. a
+        decoding option, to evaluate it against the same baselines.
     """
+    if protocol:  # bad options fail before any work
+        chk.integer(n_takes, "n_takes", minimum=1)
+        chk.positive_number(bas_sigma, "bas_sigma")
+        chk.integer(n_bootstrap, "n_bootstrap", minimum=0)
     model._check_fitted()
     train = set(model.train_ids_)
     test = [u for u in corpus if u.utterance_id not in train] if held_out_only else list(corpus)
@@ -222,6 +284,7 @@ def evaluate(
     if missing:
         raise InputError(f"corpus: utterance {missing[0]} has no prosody; cannot synthesize from it")
     a = model.alpha if alpha is None else alpha
+    extra = dict(synthesis_options or {})
     gen = as_generator(rng)
     seed = int(rng) if isinstance(rng, (int, np.integer)) else -1
     streams = spawn(gen, 3 * len(test))
@@ -229,19 +292,26 @@ def evaluate(
     for j, u in enumerate(test):
         by_emotion.setdefault(u.emotion, []).append(j)
     per = {}
+    outputs = []
     for j, u in enumerate(test):
         n = u.motion.shape[0]
-        syn = model.synthesize(u.prosody, u.emotion, speaker=u.speaker, alpha=a, n_frames=n, rng=streams[3 * j])
+        syn = model.synthesize(u.prosody, u.emotion, speaker=u.speaker, alpha=a, n_frames=n, rng=streams[3 * j], **extra)
         peers = by_emotion[u.emotion]
-        other = test[peers[(peers.index(j) + 1) % len(peers)]]
+        partner = peers[(peers.index(j) + 1) % len(peers)]
+        other = test[partner]
         mism = model.synthesize(
             _fit_length(other.prosody, u.prosody.shape[0]), u.emotion, speaker=other.speaker, alpha=a,
-            n_frames=n, rng=streams[3 * j + 1],
+            n_frames=n, rng=streams[3 * j + 1], **extra,
         )
         walk60 = baseline_path(model, u.emotion, syn.clusters_60.shape[0], streams[3 * j + 2])
         walk = synthesize_trajectory(
             upsample_path(walk60, n), model.means_, model.covariances_, alpha=a, step=KEY_STEP, rng=streams[3 * j + 2]
         ).angles
+        if protocol:
+            outputs.append({
+                "model": syn, "mismatched_prosody": mism if partner != j else None,
+                "random_walk": (walk, walk60), "partner": partner if partner != j else -1,
+            })
         d = per.setdefault(u.emotion, {"orig": [], "syn": [], "cca": [], "cca_base": [], "cca_walk": []})
         d["orig"].append(u.motion)
         d["syn"].append(syn.angles)
@@ -262,4 +332,11 @@ def evaluate(
             stats_synth=_stats(d["syn"]),
         )
     labels, mats = kldr_per_cluster(model)
-    return Evaluation(emotions, labels, mats, float(a), seed, tuple(u.utterance_id for u in test))
+    result = None
+    if protocol:
+        training = [u for u in corpus if u.utterance_id in train and u.emotion in model.emotions_]
+        result = run_protocol(
+            model, test, outputs, training=training, alpha=a, n_takes=n_takes, bas_sigma=bas_sigma,
+            n_bootstrap=n_bootstrap, synthesis_options=extra, rng=spawn(gen, 1)[0],
+        )
+    return Evaluation(emotions, labels, mats, float(a), seed, tuple(u.utterance_id for u in test), result)

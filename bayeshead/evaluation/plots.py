@@ -135,3 +135,68 @@ def plot_takes(takes, path=None, *, original=None, level: float = 0.9, title=Non
     axes[0].set_title(title or f"{takes.n_takes} takes, {takes.emotion}, mode={takes.mode}")
     _save(fig, path, dpi)
     return fig
+
+
+_SYSTEM_COLORS = {
+    "model": "#222222", "takes": "#7f7f7f", "mismatched_prosody": "#9ecae1", "random_walk": "#fdd0a2",
+    "still": "#c7e9c0", "other_recording": "#dadaeb", "ridge": "#fc9272", "recorded": "#3182bd",
+}
+
+
+def plot_protocol(protocol, path=None, *, metrics=None, dpi: int = 130):
+    """The evaluation protocol's metrics per emotion, model against the baselines.
+
+    One panel per metric; per emotion a bar per system (mean over sentences,
+    or the pooled value) with its standard error (bootstrap for pooled
+    metrics). Systems a metric does not apply to are absent.
+
+    Parameters
+    ----------
+    protocol : ProtocolResult
+        ``Evaluation.protocol`` (``evaluate(..., protocol=True)``).
+    path : str or Path, optional
+        Where to save the figure (format from the suffix; written atomically).
+    metrics : sequence of str, optional
+        Metrics to draw (default: all of :data:`bayeshead.evaluation.protocol.METRICS`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from bayeshead._errors import InputError
+    from bayeshead.evaluation.protocol import METRICS, SYSTEMS, UNITS
+
+    if protocol is None:
+        raise InputError("protocol: no protocol results; run evaluate(..., protocol=True)")
+    names = list(METRICS if metrics is None else metrics)
+    unknown = [m for m in names if m not in METRICS]
+    if unknown or not names:
+        raise InputError(f"metrics: expected names among {', '.join(METRICS)}, got {names!r}")
+    emotions = list(protocol.emotions)
+    ncol = min(len(names), 4)
+    nrow = -(-len(names) // ncol)
+    fig = _figure((3.6 * ncol, 2.9 * nrow + 0.6))
+    axes = np.atleast_1d(fig.subplots(nrow, ncol, squeeze=False)).ravel()
+    x = np.arange(len(emotions))
+    for ax, m in zip(axes, names):
+        shown = [s for s in SYSTEMS if any(s in protocol.emotions[e].metrics.get(m, {}) for e in emotions)]
+        width = 0.8 / max(len(shown), 1)
+        for i, s in enumerate(shown):
+            ests = [protocol.emotions[e].metrics.get(m, {}).get(s) for e in emotions]
+            means = [est.mean if est is not None else np.nan for est in ests]
+            ses = [est.se if est is not None and est.se is not None else 0.0 for est in ests]
+            ax.bar(x + (i - (len(shown) - 1) / 2) * width, means, width, yerr=ses, color=_SYSTEM_COLORS[s],
+                   edgecolor="white", lw=0.4, capsize=1.5, error_kw={"lw": 0.7}, label=s)
+        ax.set_xticks(x, [e[:3] for e in emotions])
+        ax.set_title(m.replace("_", " ") + (f" ({UNITS[m]})" if UNITS[m] else ""), fontsize=9)
+        ax.tick_params(labelsize=8)
+        ax.grid(axis="y", alpha=0.25)
+    for ax in axes[len(names):]:
+        ax.set_visible(False)
+    from matplotlib.patches import Patch
+
+    handles = [Patch(color=_SYSTEM_COLORS[s], label=s) for s in SYSTEMS]
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(SYSTEMS), fontsize=8, frameon=False)
+    fig.suptitle("Held-out sentences: mean ± SE per emotion (pooled metrics: bootstrap SE)", fontsize=10)
+    _save(fig, path, dpi)
+    return fig

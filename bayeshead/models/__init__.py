@@ -1,4 +1,4 @@
-"""bayeshead.models: the synthesis model of paper Sec. V (DESIGN.md section 5).
+"""bayeshead.models: the synthesis model of paper Sec. V (docs/method/model.md).
 
 Data flow: :class:`LBGQuantizer` (head-pose codebook) -> :mod:`segments`
 (runs of constant cluster at 60 Hz) -> :class:`ClusterHMMSet` (prosody HMM per
@@ -7,6 +7,8 @@ emotion).
 """
 from bayeshead.models.bigram import BigramModel
 from bayeshead.models.cluster_hmm import COVARIANCE_TYPES, FALLBACK_KINDS, ClusterHMMSet
+from bayeshead.models.insertion import InsertionFit, fit_insertion
+from bayeshead.models.pose_regression import PoseRegression
 from bayeshead.models.segments import (
     Segments,
     cut_segments,
@@ -31,4 +33,7 @@ __all__ = [
     "FALLBACK_KINDS",
     "COVARIANCE_TYPES",
     "BigramModel",
+    "InsertionFit",
+    "fit_insertion",
+    "PoseRegression",
 ]

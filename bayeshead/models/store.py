@@ -11,6 +11,11 @@ A fitted model is a folder::
 ``model_id`` is the SHA-256 of the array contents, so a posterior stored for
 one model is recognised as foreign when loaded with another. Loading never
 executes code: JSON, npz without pickles, and netCDF.
+
+Format versions: 2 (written now) added the synthesis method, the decoder's
+insertion term and the pose regression; version 1 folders (the paper's
+method only) are still read (:data:`READABLE_FORMAT_VERSIONS`), and the
+model class fills in what they lack.
 """
 from __future__ import annotations
 
@@ -24,7 +29,9 @@ import numpy as np
 
 from bayeshead._errors import FileFormatError, InputError
 
-MODEL_FORMAT_VERSION = 1
+MODEL_FORMAT_VERSION = 2
+READABLE_FORMAT_VERSIONS = (1, 2)
+"""Versions :func:`read_model_dir` accepts (it returns ``format_version`` in the metadata)."""
 _KIND = "model"
 _ALLOWED_DTYPES = "biuf"  # bool, signed/unsigned int, float
 
@@ -98,9 +105,10 @@ def read_model_dir(path) -> tuple[dict, dict[str, np.ndarray]]:
     if not isinstance(meta, dict) or meta.get("bayeshead_file") != _KIND:
         raise FileFormatError(f"{meta_path}: not a bayeshead model file")
     version = meta.get("format_version")
-    if type(version) is not int or version != MODEL_FORMAT_VERSION:  # JSON true == 1 in Python
+    if type(version) is not int or version not in READABLE_FORMAT_VERSIONS:  # JSON true == 1 in Python
+        readable = ", ".join(str(v) for v in READABLE_FORMAT_VERSIONS)
         raise FileFormatError(
-            f"{meta_path}: model format version {version!r}; this bayeshead reads version {MODEL_FORMAT_VERSION}"
+            f"{meta_path}: model format version {version!r}; this bayeshead reads versions {readable}"
             " (refit the model with this version)"
         )
     try:

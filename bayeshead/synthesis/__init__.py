@@ -13,7 +13,13 @@ from bayeshead.synthesis.quaternion import (
     slerp,
 )
 from bayeshead.synthesis.squad import DEFAULT_STEP, key_frames, smooth_euler, squad
-from bayeshead.synthesis.trajectory import Trajectory, apply_amplitude, colored_noise, synthesize_trajectory
+from bayeshead.synthesis.trajectory import (
+    Trajectory,
+    apply_amplitude,
+    colored_noise,
+    synthesize_pose_trajectory,
+    synthesize_trajectory,
+)
 
 __all__ = [
     "DEFAULT_STEP",
@@ -34,5 +40,6 @@ __all__ = [
     "slerp",
     "smooth_euler",
     "squad",
+    "synthesize_pose_trajectory",
     "synthesize_trajectory",
 ]

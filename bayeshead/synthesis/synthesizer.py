@@ -1,4 +1,4 @@
-"""The paper's head-motion synthesizer (Sec. V), end to end.
+"""The head-motion synthesizer (paper Sec. V, and a regression method beyond it), end to end.
 
 :class:`HeadMotionSynthesizer` is an estimator: ``fit(corpus)`` learns
 
@@ -8,11 +8,33 @@
    that the codebook labels cut out (pomegranate, see
    :mod:`bayeshead.models.cluster_hmm`),
 4. per-emotion bigram transitions between clusters and initial clusters,
+5. per emotion, the insertion term of the decoder (a log weight per
+   cluster change, :mod:`bayeshead.models.insertion`),
+6. with ``method="regression"``: per emotion and cluster, the pose given a
+   window of prosody (:mod:`bayeshead.models.pose_regression`),
 
 and :meth:`~HeadMotionSynthesizer.synthesize` turns prosody (or a WAV) plus
-an emotion into head motion: MAP cluster path on the composite HMM (Viterbi),
-cluster means at 120 Hz, colored noise (eq. 6) with attenuation ``alpha``,
-key-points at 6 Hz and quaternion SQUAD, then Euler angles.
+an emotion into head motion. Two methods (:data:`METHODS`):
+
+``"regression"`` (the default)
+    The decoder's insertion term is fitted so that its Viterbi paths on the
+    training sentences have the recordings' segments per second. The base
+    pose at 60 Hz is the minimum-mean-square-error output
+    ``Y_t = sum_k gamma_tk E[y | x_t, k]``: ``gamma`` the forward-backward
+    cluster posteriors of the composite HMM, ``E[y | x_t, k]`` the pose
+    regression on the prosody window ``x_t``. Then colored noise along the
+    Viterbi path, key-points every 10 frames (12 Hz), SQUAD.
+``"paper"``
+    Busso et al. (2007) as written: MAP cluster path (Viterbi, no insertion
+    term), cluster means at 120 Hz, colored noise (eq. 6), key-points at
+    6 Hz (every 20 frames), quaternion SQUAD, then Euler angles.
+
+Why the regression method is the default: on the shipped synthetic corpus
+(and a second one generated with another seed) the cluster HMMs decode the
+absolute-pose cluster at chance, so the cluster means along the Viterbi path
+barely follow the speech (held-out CCA with the recording hardly above the
+same model driven by another sentence's prosody), and the paths have half
+the recordings' segments (docs/method/model.md, "Beyond the paper").
 
 Default ``alpha``: the paper attenuates the noise (``alpha < 1``) but its
 value was lost in the text we have; bayeshead uses :data:`DEFAULT_ALPHA` =
@@ -22,6 +44,7 @@ calibrate``).
 from __future__ import annotations
 
 import dataclasses
+import numbers
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +52,7 @@ from scipy.spatial.distance import cdist
 
 from bayeshead._errors import BayesheadError, FileFormatError, InputError
 from bayeshead._random import as_generator
+from bayeshead.analysis.cca import motion_at_prosody_rate
 from bayeshead.data.corpus import MOTION_RATE, PROSODY_FEATURES, PROSODY_RATE, Corpus
 from bayeshead.data.emotions import EMOTIONS, normalize_emotion
 from bayeshead.features.normalize import ProsodyStats, normalize, prosody_stats
@@ -36,13 +60,22 @@ from bayeshead.models.bigram import BigramModel
 from bayeshead._parallel import check_n_jobs
 from bayeshead.models.cluster_hmm import ClusterHMMSet
 from bayeshead.models.composite import CompositeHMM, upsample_path
+from bayeshead.models.insertion import fit_insertion, segments_per_second
+from bayeshead.models.pose_regression import PoseRegression, upsample_poses
 from bayeshead.models.segments import group_label_sequences, group_segments, labels_to_prosody_rate, segment_labels
 from bayeshead.models.vq import LBGQuantizer
 from bayeshead.synthesis._options import KEY_STEP, _check_alpha  # KEY_STEP also re-exported from here
-from bayeshead.synthesis.trajectory import Trajectory, synthesize_trajectory
+from bayeshead.synthesis.trajectory import Trajectory, synthesize_pose_trajectory
 
 DEFAULT_ALPHA = 0.5
 """Default noise attenuation of eq. 6 (see the module docstring)."""
+
+METHODS = ("regression", "paper")
+"""The synthesis methods (see the module docstring); the first is the default."""
+
+REGRESSION_KEY_STEP = 10
+"""Key-point spacing of ``method="regression"`` in 120 Hz frames: 12 key-points per second.
+(The paper's 6 per second, :data:`KEY_STEP`, smooth the regression's output too much.)"""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -58,7 +91,8 @@ class Synthesis:
     clusters_60 : ndarray (T',)
         The decoded cluster path at the prosody rate.
     trajectory : Trajectory
-        Intermediate signals: mean path Y, noisy Z, key frames.
+        Intermediate signals: the base pose path Y (cluster means, or the
+        regression's MMSE output), noisy Z, key frames.
     emotion : str
     alpha : float
     log_prob : float
@@ -78,13 +112,41 @@ class Synthesis:
         return self.angles.shape[0] / MOTION_RATE
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class BaseTrajectory:
+    """The noise-free base of a synthesis: decoded path and base pose path.
+
+    Attributes
+    ----------
+    clusters_60 : ndarray of int64 (T',)
+        The MAP (Viterbi) cluster path at the prosody rate.
+    clusters : ndarray of int64 (T,)
+        That path at 120 Hz: whose covariances colour the noise.
+    poses : ndarray (T, 3)
+        ``Y`` in degrees at 120 Hz: the cluster means along the path
+        (``method="paper"``) or the MMSE output of the pose regression held
+        over each pair of frames (``method="regression"``).
+    log_prob : float
+        Log weight of the Viterbi path.
+    """
+
+    clusters_60: np.ndarray
+    clusters: np.ndarray
+    poses: np.ndarray
+    log_prob: float
+
+
 class HeadMotionSynthesizer:
-    """Speech-driven, emotion-dependent head motion (paper Sec. V).
+    """Speech-driven, emotion-dependent head motion (paper Sec. V; see the module notes).
 
     Parameters
     ----------
     n_clusters : int
         Codebook size K (paper: 16).
+    method : {"regression", "paper"}
+        How the base pose follows the speech (module notes): the prosody
+        regression weighted by the cluster posteriors (default), or the
+        paper's cluster means along the Viterbi path.
     n_states, n_mixtures : int
         States and Gaussian components per state of each cluster HMM (paper: 2, 2).
     covariance_type : {"full", "diag"}
@@ -93,6 +155,24 @@ class HeadMotionSynthesizer:
         Default noise attenuation (eq. 6); 0 disables the noise.
     grammar_scale : float
         Weight of the bigram in decoding (1: the plain posterior).
+    insertion : "auto", float or None
+        Log weight added to the decoder at every cluster change (nats).
+        ``"auto"``: fitted per emotion so that the Viterbi paths of the
+        training sentences have, on average, the recordings' codebook
+        segments per second. None (default): the method's choice, ``"auto"``
+        for ``"regression"`` and 0 for ``"paper"``.
+    key_step : int or None
+        Key-point spacing in 120 Hz frames; None (default): the method's,
+        :data:`REGRESSION_KEY_STEP` = 10 or the paper's :data:`KEY_STEP` = 20.
+    window : int
+        ``method="regression"``: half width ``w`` of the prosody window, in
+        60 Hz frames (the window spans ``2 w + 1`` frames; 15: +-0.25 s).
+    lam_global, lam_cluster : float
+        ``method="regression"``: ridge penalties of the pooled map and of the
+        per-cluster corrections (:class:`~bayeshead.models.pose_regression.PoseRegression`).
+    min_cluster_frames : int
+        ``method="regression"``: fewer frames of a cluster for an emotion ->
+        that cluster uses the pooled map.
     pseudo_count : float
         Dirichlet pseudo-count of the bigram estimates.
     max_iter, tol : int, float
@@ -109,6 +189,16 @@ class HeadMotionSynthesizer:
         Head-pose codebook (degrees).
     hmms_ : ClusterHMMSet
     bigram_ : BigramModel
+    insertion_ : dict[str, float]
+        The decoder's insertion term per emotion (nats per cluster change).
+    segment_rate_, decoded_segment_rate_ : dict[str, float]
+        Mean segments per second of the training sentences per emotion: the
+        recordings' codebook segmentation, and the Viterbi paths at
+        ``insertion_`` (empty for models saved before they were recorded).
+    key_step_ : int
+        The key-point spacing used (frames at 120 Hz).
+    pose_regression_ : PoseRegression
+        ``method="regression"`` only.
     speaker_stats_ : dict[str, ProsodyStats]
     emotions_ : tuple of str
     train_ids_ : tuple of str
@@ -119,11 +209,18 @@ class HeadMotionSynthesizer:
         self,
         n_clusters: int = 16,
         *,
+        method: str = METHODS[0],
         n_states: int = 2,
         n_mixtures: int = 2,
         covariance_type: str = "full",
         alpha: float = DEFAULT_ALPHA,
         grammar_scale: float = 1.0,
+        insertion: str | float | None = None,
+        key_step: int | None = None,
+        window: int = 15,
+        lam_global: float = 10.0,
+        lam_cluster: float = 3000.0,
+        min_cluster_frames: int = 60,
         pseudo_count: float = 0.5,
         max_iter: int = 100,
         tol: float = 1e-4,
@@ -131,20 +228,63 @@ class HeadMotionSynthesizer:
         rng=None,
     ):
         self.n_clusters = n_clusters
+        self.method = method
         self.n_states = n_states
         self.n_mixtures = n_mixtures
         self.covariance_type = covariance_type
         self.alpha = alpha
         self.grammar_scale = grammar_scale
+        self.insertion = insertion
+        self.key_step = key_step
+        self.window = window
+        self.lam_global = lam_global
+        self.lam_cluster = lam_cluster
+        self.min_cluster_frames = min_cluster_frames
         self.pseudo_count = pseudo_count
         self.max_iter = max_iter
         self.tol = tol
         self.min_segments = min_segments
         self.rng = rng
 
+    # -------------------------------------------------------------- options
+    def _check_options(self) -> None:
+        """Validate the method and its options (InputError naming the parameter)."""
+        if not isinstance(self.method, str) or self.method not in METHODS:
+            raise InputError(f"method: expected one of {', '.join(repr(m) for m in METHODS)}, got {self.method!r}")
+        _check_alpha(self.alpha)
+        ins = self.insertion
+        if not (ins is None or (isinstance(ins, str) and ins == "auto") or (_is_real(ins) and np.isfinite(ins))):
+            raise InputError(
+                f"insertion: expected 'auto', None (the method's default) or a finite log weight per cluster "
+                f"change in nats, got {ins!r}"
+            )
+        if self.key_step is not None and not _is_int(self.key_step, 1):
+            raise InputError(f"key_step: expected None (the method's default) or an integer >= 1 (frames at 120 Hz), got {self.key_step!r}")
+        if not _is_int(self.window, 0):
+            raise InputError(f"window: expected an integer >= 0 (half width in 60 Hz prosody frames), got {self.window!r}")
+        for name in ("lam_global", "lam_cluster"):
+            value = getattr(self, name)
+            if not (_is_real(value) and np.isfinite(value) and value > 0):
+                raise InputError(f"{name}: expected a finite ridge penalty > 0, got {value!r}")
+        if not _is_int(self.min_cluster_frames, 1):
+            raise InputError(f"min_cluster_frames: expected an integer >= 1 (60 Hz frames), got {self.min_cluster_frames!r}")
+
+    def _method_insertion(self):
+        """``insertion`` with None resolved: "auto" or a float."""
+        if self.insertion is None:
+            return "auto" if self.method == "regression" else 0.0
+        return self.insertion if isinstance(self.insertion, str) else float(self.insertion)
+
+    def _method_key_step(self) -> int:
+        if self.key_step is None:
+            return REGRESSION_KEY_STEP if self.method == "regression" else KEY_STEP
+        return int(self.key_step)
+
     # ------------------------------------------------------------------ fit
     def fit(self, corpus: Corpus, *, progress=None, n_jobs: int | None = None) -> "HeadMotionSynthesizer":
-        """Learn codebook, HMMs and bigram from ``corpus`` (every utterance needs prosody).
+        """Learn codebook, HMMs, bigram, insertion term (and pose regression) from ``corpus``.
+
+        Every utterance needs prosody; the motion is the training target.
 
         Parameters
         ----------
@@ -160,7 +300,7 @@ class HeadMotionSynthesizer:
             argument of ``fit`` and is not stored with the model.
         """
         say = progress or (lambda msg: None)
-        _check_alpha(self.alpha)
+        self._check_options()
         n_jobs = check_n_jobs(n_jobs)
         if len(corpus) == 0:
             raise InputError("corpus: no utterances to fit on")
@@ -201,8 +341,48 @@ class HeadMotionSynthesizer:
         self.bigram_ = BigramModel(self.pseudo_count).fit(group_label_sequences(segs, emos), n_clusters=self.n_clusters)
         self.emotions_ = tuple(e for e in EMOTIONS if e in self.hmms_.emotions_)
         self.train_ids_ = tuple(corpus.ids)
-        self._composites = {}
+        self.key_step_ = self._method_key_step()
+        self._fit_insertion(prosody, segs, emos, say)
+        self.__dict__.pop("pose_regression_", None)
+        if self.method == "regression":
+            say(f"pose regression: +-{self.window} prosody frames -> pose, per emotion and cluster")
+            self.pose_regression_ = PoseRegression(
+                half_width=self.window, lam_global=self.lam_global, lam_cluster=self.lam_cluster,
+                min_frames=self.min_cluster_frames,
+            ).fit(
+                prosody,
+                [motion_at_prosody_rate(u.motion)[: seg.n_frames] for u, seg in zip(corpus, segs)],
+                [np.repeat(seg.labels, seg.lengths) for seg in segs],
+                emos,
+                n_clusters=self.n_clusters,
+            )
         return self
+
+    def _fit_insertion(self, prosody, segs, emos, say) -> None:
+        """``insertion_`` and the segment rates, per emotion, on the training sentences."""
+        setting = self._method_insertion()
+        self._composites = {}
+        self.insertion_, self.segment_rate_, self.decoded_segment_rate_ = {}, {}, {}
+        if setting == "auto":
+            say("insertion: per emotion, Viterbi segments per second = the recordings' on the training sentences")
+        for e in self.emotions_:
+            mine = [i for i, x in enumerate(emos) if x == e and segs[i].n_frames > 0]
+            if not mine:
+                self.insertion_[e] = 0.0 if setting == "auto" else float(setting)
+                continue
+            ems = [self.hmms_.emission_log_likelihood(prosody[i], e) for i in mine]
+            target = float(np.mean([len(segs[i]) / (segs[i].n_frames / PROSODY_RATE) for i in mine]))
+            self.segment_rate_[e] = target
+            if setting == "auto":
+                res = fit_insertion(self.composite(e), ems, target, rate=PROSODY_RATE)
+                self.insertion_[e], self.decoded_segment_rate_[e] = res.insertion, res.rate
+            else:
+                self.insertion_[e] = float(setting)
+                comp = dataclasses.replace(self.composite(e), insertion=float(setting))
+                self.decoded_segment_rate_[e] = float(
+                    np.mean([segments_per_second(comp.viterbi(em).clusters, rate=PROSODY_RATE) for em in ems])
+                )
+        self._composites = {}  # built without the insertion term while it was fitted
 
     # ------------------------------------------------------------- helpers
     def _segment(self, u):
@@ -242,7 +422,7 @@ class HeadMotionSynthesizer:
         return name
 
     def composite(self, emotion) -> CompositeHMM:
-        """The composite HMM of one emotion (docs/method/model.md), in float64."""
+        """The composite HMM of one emotion (docs/method/model.md), in float64, with its insertion term."""
         e = self._emotion(emotion)
         if e not in self._composites:
             i = self.hmms_.emotion_index(e)
@@ -261,6 +441,7 @@ class HeadMotionSynthesizer:
                 log_exit=exit_ - total,
                 log_bigram=log_bigram,
                 grammar_scale=float(self.grammar_scale),
+                insertion=float(getattr(self, "insertion_", {}).get(e, 0.0)),
             )
         return self._composites[e]
 
@@ -314,8 +495,81 @@ class HeadMotionSynthesizer:
         e = self._emotion(emotion)
         return self.composite(e).viterbi(self.emission_log_likelihood(prosody, e, speaker=speaker))
 
+    def base_trajectory(self, prosody, emotion, *, speaker=None, n_frames=None) -> BaseTrajectory:
+        """The noise-free base of :meth:`synthesize`: Viterbi path and base pose path ``Y``.
+
+        Parameters
+        ----------
+        prosody : array_like (T', 6)
+            Prosody at 60 Hz (not normalised).
+        emotion : str
+        speaker : str, optional
+            As in :meth:`synthesize`.
+        n_frames : int >= 1, optional
+            Length at 120 Hz (default ``2 T'``); the path is cut, or its last
+            frame held.
+
+        Returns
+        -------
+        BaseTrajectory
+        """
+        e = self._emotion(emotion)
+        z = self.normalize_prosody(prosody, speaker=speaker)
+        n = 2 * z.shape[0] if n_frames is None else n_frames
+        if not _is_int(n, 1):
+            raise InputError(f"n_frames: expected an integer >= 1, got {n_frames!r}")
+        return self._base(z, e, int(n))
+
+    def _base(self, z, e, n_frames, log_em=None) -> BaseTrajectory:
+        """:meth:`base_trajectory` from normalised prosody ``z`` (and its emissions, if at hand)."""
+        if log_em is None:
+            log_em = self.hmms_.emission_log_likelihood(z, e)
+        comp = self.composite(e)
+        dec = comp.viterbi(log_em)
+        path = upsample_path(dec.clusters, n_frames)
+        if self.method == "paper":
+            poses = self.means_[path]
+        else:
+            gamma = comp.forward_backward(log_em).cluster_posteriors
+            poses = upsample_poses(np.einsum("tk,tkj->tj", gamma, self.pose_regression_.predict(z, e)), n_frames)
+        return BaseTrajectory(dec.clusters, path, poses, float(dec.log_prob))
+
+    def cluster_poses(self, prosody, emotion, clusters_60, *, speaker=None) -> np.ndarray:
+        """The base pose along given cluster paths at 60 Hz: ``E[y_t | x_t, c_t]``, or ``mu_{c_t}`` (paper).
+
+        Parameters
+        ----------
+        prosody : array_like (T', 6)
+            Prosody at 60 Hz (not normalised).
+        emotion : str
+        clusters_60 : array_like of int, shape (..., T')
+            Cluster paths (e.g. posterior draws of the composite HMM).
+        speaker : str, optional
+
+        Returns
+        -------
+        ndarray (..., T', 3)
+            Degrees at 60 Hz.
+        """
+        e = self._emotion(emotion)
+        return self._cluster_poses(self.normalize_prosody(prosody, speaker=speaker), e, clusters_60)
+
+    def _cluster_poses(self, z, e, clusters_60) -> np.ndarray:
+        c = np.asarray(clusters_60)
+        if c.ndim < 1 or c.shape[-1] != z.shape[0] or not np.issubdtype(c.dtype, np.integer) or (
+            c.size and (c.min() < 0 or c.max() >= self.n_clusters)
+        ):
+            raise InputError(
+                f"clusters_60: expected integer labels in [0, {self.n_clusters - 1}] of shape (..., {z.shape[0]}), "
+                f"got shape {c.shape} of dtype {c.dtype}"
+            )
+        if self.method == "paper":
+            return self.means_[c]
+        per = self.pose_regression_.predict(z, e)  # (T', K, 3)
+        return per[np.arange(z.shape[0]), c]
+
     def synthesize(self, prosody, emotion, *, speaker=None, alpha=None, n_frames=None, rng=None) -> Synthesis:
-        """Head motion for one utterance: the paper's deterministic path plus colored noise.
+        """Head motion for one utterance: the deterministic base path plus colored noise.
 
         Parameters
         ----------
@@ -334,16 +588,22 @@ class HeadMotionSynthesizer:
         """
         e = self._emotion(emotion)
         a = _check_alpha(self.alpha if alpha is None else alpha)
-        dec = self.decode(prosody, e, speaker=speaker)
-        t60 = dec.clusters.shape[0]
+        z = self.normalize_prosody(prosody, speaker=speaker)
+        n = self._check_n_frames(n_frames, z.shape[0])
+        base = self._base(z, e, n)
+        traj = synthesize_pose_trajectory(
+            base.poses, base.clusters, self.covariances_, alpha=a, step=self.key_step_, rng=as_generator(rng),
+            return_intermediate=True,
+        )
+        return Synthesis(traj.angles, base.clusters, base.clusters_60, traj, e, a, base.log_prob)
+
+    @staticmethod
+    def _check_n_frames(n_frames, t60: int) -> int:
+        """The output length at 120 Hz: ``2 T'`` by default, else within 2 frames of it."""
         n = 2 * t60 if n_frames is None else int(n_frames)
         if n < 1 or abs(n - 2 * t60) > 2:
             raise InputError(f"n_frames: {n} does not match {t60} prosody frames (expected about {2 * t60})")
-        path = upsample_path(dec.clusters, n)
-        traj = synthesize_trajectory(
-            path, self.means_, self.covariances_, alpha=a, step=KEY_STEP, rng=as_generator(rng), return_intermediate=True
-        )
-        return Synthesis(traj.angles, path, dec.clusters, traj, e, a, float(dec.log_prob))
+        return n
 
     def sample(self, prosody, emotion, n_takes: int = 1, rng=None, **kwargs):
         """Several takes for one utterance (see :func:`bayeshead.bayes.sampler.sample_takes`)."""
@@ -369,11 +629,18 @@ class HeadMotionSynthesizer:
     def _settings(self) -> dict:
         return {
             "n_clusters": int(self.n_clusters),
+            "method": str(self.method),
             "n_states": int(self.n_states),
             "n_mixtures": int(self.n_mixtures),
             "covariance_type": str(self.covariance_type),
             "alpha": float(self.alpha),
             "grammar_scale": float(self.grammar_scale),
+            "insertion": self.insertion if self.insertion is None or isinstance(self.insertion, str) else float(self.insertion),
+            "key_step": None if self.key_step is None else int(self.key_step),
+            "window": int(self.window),
+            "lam_global": float(self.lam_global),
+            "lam_cluster": float(self.lam_cluster),
+            "min_cluster_frames": int(self.min_cluster_frames),
             "pseudo_count": float(self.pseudo_count),
             "max_iter": int(self.max_iter),
             "tol": float(self.tol),
@@ -390,6 +657,13 @@ class HeadMotionSynthesizer:
         arrays["speaker_mean"] = np.stack([self.speaker_stats_[s].mean for s in speakers])
         arrays["speaker_std"] = np.stack([self.speaker_stats_[s].std for s in speakers])
         arrays["speaker_n_frames"] = np.array([self.speaker_stats_[s].n_frames for s in speakers], dtype=np.int64)
+        # per emotion, in the order of meta["emotions"]; NaN: not recorded
+        arrays["insertion"] = np.array([self.insertion_[e] for e in self.emotions_], dtype=np.float64)
+        for name in ("segment_rate", "decoded_segment_rate"):
+            rates = getattr(self, name + "_")
+            arrays[name] = np.array([rates.get(e, np.nan) for e in self.emotions_], dtype=np.float64)
+        if self.method == "regression":
+            arrays.update({f"pose_{k}": v for k, v in self.pose_regression_.to_arrays().items()})
         meta = {
             "model": "HeadMotionSynthesizer",
             "settings": self._settings(),
@@ -403,11 +677,25 @@ class HeadMotionSynthesizer:
 
     @classmethod
     def from_arrays(cls, meta: dict, arrays: dict) -> "HeadMotionSynthesizer":
-        """Rebuild a fitted synthesizer from :meth:`to_arrays` output."""
+        """Rebuild a fitted synthesizer from :meth:`to_arrays` output.
+
+        A model folder of format version 1 (written before the methods
+        existed) has no ``method`` setting: it is the paper's method, without
+        insertion term, and loads as ``method="paper"``.
+        """
         if meta.get("model") != "HeadMotionSynthesizer":
             raise FileFormatError(f"model.json: not a HeadMotionSynthesizer (model={meta.get('model')!r})")
+        legacy = meta.get("format_version") == 1
+        settings = meta.get("settings")
+        if not isinstance(settings, dict):
+            raise FileFormatError(f"model.json: settings must be a JSON object, got {type(settings).__name__}")
+        settings = dict(settings)
+        if legacy:
+            settings.setdefault("method", "paper")
+        elif "method" not in settings:
+            raise FileFormatError(f"model.json: settings.method is missing (expected one of {', '.join(METHODS)})")
         try:
-            self = cls(**meta["settings"])
+            self = cls(**settings)
             self.means_ = np.asarray(arrays["codebook_means"], dtype=np.float64)
             self.covariances_ = np.asarray(arrays["codebook_covariances"], dtype=np.float64)
             self.hmms_ = ClusterHMMSet.from_arrays({k[4:]: v for k, v in arrays.items() if k.startswith("hmm_")})
@@ -419,6 +707,21 @@ class HeadMotionSynthesizer:
             }
             self.emotions_ = tuple(normalize_emotion(e) for e in meta["emotions"])
             self.train_ids_ = tuple(str(x) for x in meta["train_ids"])
+            n_e = len(self.emotions_)
+            per_emotion = {}
+            for name in ("insertion", "segment_rate", "decoded_segment_rate"):
+                if legacy and name not in arrays:
+                    per_emotion[name] = np.zeros(n_e) if name == "insertion" else np.full(n_e, np.nan)
+                    continue
+                values = np.asarray(arrays[name], dtype=np.float64)
+                if values.shape != (n_e,):
+                    raise ValueError(f"{name} has shape {values.shape}, expected one value per emotion ({n_e},)")
+                per_emotion[name] = values
+            if not np.all(np.isfinite(per_emotion["insertion"])):
+                raise ValueError("insertion must be finite")
+            self.insertion_ = {e: float(v) for e, v in zip(self.emotions_, per_emotion["insertion"])}
+            for name in ("segment_rate", "decoded_segment_rate"):
+                setattr(self, name + "_", {e: float(v) for e, v in zip(self.emotions_, per_emotion[name]) if np.isfinite(v)})
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise FileFormatError(f"model: incomplete or inconsistent parameters ({type(exc).__name__}: {exc})") from None
         k = self.means_.shape[0] if self.means_.ndim == 2 else -1
@@ -429,13 +732,26 @@ class HeadMotionSynthesizer:
         if self.n_states != s or isinstance(self.n_states, bool):
             raise FileFormatError(f"model.json: settings.n_states is {self.n_states!r}, the HMM arrays have {s} states")
         try:
-            _check_alpha(self.alpha)
+            self._check_options()
             for name in ("grammar_scale", "pseudo_count"):
                 value = getattr(self, name)
                 if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
                     raise InputError(f"{name}: expected a finite number >= 0, got {value!r}")
         except InputError as exc:
             raise FileFormatError(f"model.json: settings.{exc}") from None
+        self.key_step_ = self._method_key_step()
+        if self.method == "regression":
+            reg = PoseRegression.from_arrays({k[5:]: v for k, v in arrays.items() if k.startswith("pose_")})
+            wanted = (self.window, float(self.lam_global), float(self.lam_cluster), self.min_cluster_frames,
+                      self.emotions_, self.n_clusters, len(PROSODY_FEATURES))
+            found = (reg.half_width, reg.lam_global, reg.lam_cluster, reg.min_frames, reg.emotions_, reg.n_clusters_,
+                     reg.n_features_)
+            if wanted != found:
+                raise FileFormatError(
+                    "model.json: settings (window, lam_global, lam_cluster, min_cluster_frames, emotions, n_clusters, "
+                    f"features) {wanted} do not describe the pose regression arrays {found}"
+                )
+            self.pose_regression_ = reg
         self._composites = {}
         return self
 
@@ -462,20 +778,32 @@ class HeadMotionSynthesizer:
 
     def __repr__(self) -> str:
         fitted = f", fitted on {len(self.train_ids_)} utterances" if hasattr(self, "train_ids_") else ""
-        return f"HeadMotionSynthesizer(n_clusters={self.n_clusters}, alpha={self.alpha}{fitted})"
+        return f"HeadMotionSynthesizer(n_clusters={self.n_clusters}, method={self.method!r}, alpha={self.alpha}{fitted})"
 
 
 def model_summary(model: HeadMotionSynthesizer) -> str:
-    """A few lines describing a fitted model (fallbacks, segments, iterations)."""
+    """A few lines describing a fitted model (fallbacks, segments, iterations, insertion, segment rates)."""
     h = model.hmms_
-    lines = [repr(model)]
+    lines = [repr(model), f"  key-points every {model.key_step_} frames ({MOTION_RATE / model.key_step_:g} per second)"]
     from bayeshead.models.cluster_hmm import FALLBACK_KINDS
 
     for i, e in enumerate(h.emotions_):
         fb = np.bincount(h.fallback_[i].astype(int), minlength=len(FALLBACK_KINDS))
-        lines.append(
+        line = (
             f"  {e:<10} segments {int(h.n_segments_[i].sum()):>5}  own/pooled/broad models "
             f"{fb[0]}/{fb[1]}/{fb[2]}  EM iterations <= {int(h.n_iter_[i].max())}"
         )
+        if e in model.insertion_:
+            line += f"  insertion {model.insertion_[e]:+.2f}"
+        if e in model.segment_rate_ and e in model.decoded_segment_rate_:
+            line += f"  segments/s decoded {model.decoded_segment_rate_[e]:.2f} vs recorded {model.segment_rate_[e]:.2f}"
+        lines.append(line)
     return "\n".join(lines)
 
+
+def _is_real(value) -> bool:
+    return not isinstance(value, bool) and isinstance(value, numbers.Real)
+
+
+def _is_int(value, minimum: int) -> bool:
+    return not isinstance(value, bool) and isinstance(value, numbers.Integral) and value >= minimum

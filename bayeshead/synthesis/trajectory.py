@@ -1,8 +1,10 @@
-"""From a cluster path to a head-motion trajectory (paper Sec. V-B, eq. 6; DESIGN.md 5.6-5.9, 6b).
+"""From a cluster path to a head-motion trajectory (paper Sec. V-B, eq. 6; docs/method/trajectory.md).
 
 The chain, per frame ``t`` at 120 Hz:
 
-1. ``Y_t = mu_{c_t}``, the mean of the decoded cluster ``c_t``;
+1. ``Y_t = mu_{c_t}``, the mean of the decoded cluster ``c_t``
+   (:func:`synthesize_trajectory`, the paper), or any base pose path, e.g.
+   the prosody regression's (:func:`synthesize_pose_trajectory`);
 2. colored noise (eq. 6): ``Z_t = Y_t + alpha W_t`` with
    ``W_t ~ N(0, Sigma_{c_t})``, ``W_t = L_{c_t} E_t`` for the Cholesky factor
    ``L_k`` of ``Sigma_k`` and a standard normal ``E_t``;
@@ -42,7 +44,9 @@ class Trajectory:
     key_frames : ndarray of int, shape (n,)
         Frames used as key-points for SQUAD.
     mean_path : ndarray, shape (..., T, 3) or None
-        ``Y``, the cluster means along the path (with ``return_intermediate``).
+        ``Y``, the base pose path (with ``return_intermediate``): the cluster
+        means along the path, or the poses given to
+        :func:`synthesize_pose_trajectory`.
     noisy : ndarray, shape (..., T, 3) or None
         ``Z = Y + alpha W`` at every frame (with ``return_intermediate``).
     """
@@ -207,23 +211,94 @@ def synthesize_trajectory(
             f"(K from covariances), got shape {mu.shape}"
         )
     path = _check_path(cluster_path, chol.shape[0])
+    e = _standard_normal(path.shape, rng, standard_normal)
+    # Y_t = mu_{c_t}, looked up only at the frames needed
+    return _render(lambda rows: mu[path[..., rows]], path, chol, e, alpha, step, return_intermediate, time_weighted)
+
+
+def synthesize_pose_trajectory(
+    poses,
+    cluster_path,
+    covariances,
+    *,
+    alpha: float,
+    step: int = DEFAULT_STEP,
+    rng=None,
+    standard_normal=None,
+    return_intermediate: bool = False,
+    time_weighted: bool = True,
+) -> Trajectory:
+    """Head motion from a continuous base pose path: colored noise, key-points, SQUAD, Euler angles.
+
+    The same stage as :func:`synthesize_trajectory` with ``Y`` given instead
+    of looked up: ``Z_t = Y_t + alpha W_t``, ``W_t ~ N(0, Sigma_{c_t})``, the
+    noise still coloured by the cluster path. ``synthesize_trajectory(c,
+    means, ...)`` is ``synthesize_pose_trajectory(means[c], c, ...)`` bit for
+    bit (the paper's ``Y``); the synthesizer's ``method="regression"`` passes
+    the prosody regression's output.
+
+    Parameters
+    ----------
+    poses : array_like, shape (..., T, 3)
+        ``Y``, the base pose (pitch, yaw, roll) in degrees at every 120 Hz
+        frame; broadcast against ``cluster_path.shape + (3,)`` (one path of
+        poses for a batch of replicates, say).
+    cluster_path : array_like of int, shape (T,) or (..., T)
+        Cluster label per frame: whose covariance colours the noise.
+    covariances : array_like, shape (K, 3, 3)
+        Cluster covariances ``Sigma_k`` in degrees^2 (positive definite).
+    alpha, step, rng, standard_normal, return_intermediate, time_weighted
+        As in :func:`synthesize_trajectory`.
+
+    Returns
+    -------
+    Trajectory
+        ``angles`` with the broadcast batch shape, ``(..., T, 3)``.
+    """
+    alpha = _check_alpha(alpha)
+    chol = _check_covariances(covariances)
+    path = _check_path(cluster_path, chol.shape[0])
+    y = np.asarray(poses, dtype=float)
+    if y.ndim < 2 or y.shape[-2:] != (path.shape[-1], 3) or not np.all(np.isfinite(y)):
+        raise InputError(
+            f"poses: expected finite poses of shape (..., T, 3) with T = {path.shape[-1]} frames "
+            f"(the cluster path's), got shape {y.shape}"
+        )
+    try:
+        shape = np.broadcast_shapes(y.shape[:-2], path.shape[:-1])
+    except ValueError:
+        raise InputError(
+            f"poses, cluster_path: batch shapes {y.shape[:-2]} and {path.shape[:-1]} do not broadcast"
+        ) from None
+    path = np.broadcast_to(path, shape + path.shape[-1:])
+    y = np.broadcast_to(y, shape + y.shape[-2:])
+    e = _standard_normal(path.shape, rng, standard_normal)
+    return _render(lambda rows: y[..., rows, :], path, chol, e, alpha, step, return_intermediate, time_weighted)
+
+
+def _render(base, path, chol, e, alpha, step, return_intermediate, time_weighted) -> Trajectory:
+    """The shared stage: ``Z = Y + alpha L_c E`` at the key frames (or every frame), SQUAD, Euler angles.
+
+    ``base(rows)`` gives ``Y`` at the frames ``rows`` (an index array or
+    ``slice(None)``). Only the key rows are computed unless the intermediate
+    signals are asked for; the arithmetic is elementwise, so both give the
+    same key values bit for bit.
+    """
     n_frames = path.shape[-1]
     kf = key_frames(n_frames, step=step)
-    e = _standard_normal(path.shape, rng, standard_normal)
     if return_intermediate:
-        y = mu[path]
+        y = np.array(base(slice(None)))
         z = y + alpha * _color(chol, path, e)
         z_keys = z[..., kf, :]
     else:
-        keys = path[..., kf]
-        z_keys = mu[keys] + alpha * _color(chol, keys, e[..., kf, :])
+        z_keys = base(kf) + alpha * _color(chol, path[..., kf], e[..., kf, :])
         y = z = None
     x = _squad_euler(z_keys, kf, n_frames, time_weighted=time_weighted)
     return Trajectory(angles=x, key_frames=kf, mean_path=y, noisy=z)
 
 
 def apply_amplitude(angles, gains, *, center=None) -> np.ndarray:
-    """Scale a trajectory about its sentence mean: ``X' = m + a (X - m)`` (DESIGN.md 6b).
+    """Scale a trajectory about its sentence mean: ``X' = m + a (X - m)`` (docs/method/trajectory.md).
 
     Parameters
     ----------

@@ -19,7 +19,7 @@ def fitted_model():
 
 def metrics(model, corpus, seed: int) -> dict[str, float]:
     """Flat dict of named metrics for one evaluation seed (noise and baselines)."""
-    ev = evaluate(model, corpus, rng=seed)
+    ev = evaluate(model, corpus, rng=seed, protocol=False)  # the Table II keys only: the protocol has its own tests
     out = {}
     for e, r in ev.emotions.items():
         out[f"{e}.cca_synth_mean"] = float(np.mean(r.cca_synth))

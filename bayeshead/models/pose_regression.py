@@ -1,0 +1,326 @@
+"""Head pose from a window of prosody, per emotion and pose cluster (DESIGN.md §9, beyond the paper).
+
+The paper outputs the mean ``mu_k`` of the decoded cluster. That follows the
+speech only as far as the decoder recovers the cluster, and on the corpora we
+measured the cluster HMMs decode the absolute-pose cluster at chance. This
+module gives instead the conditional mean of the pose given the prosody *and*
+the cluster, which the synthesizer (``method="regression"``) weights by the
+decoder's cluster posteriors.
+
+For an emotion, the z-normalised prosody frames (60 Hz) ``t - w ... t + w``
+(edge-padded at the ends of the sentence) are stacked into
+``x_t`` of ``D = (2 w + 1) F`` features (:func:`stack_window`; ``F = 6``),
+and the pose ``y_t`` (pitch, yaw, roll in degrees at 60 Hz) is modelled as
+
+    E[y_t | x_t, k] = x_t A^T + b_k + x_t D_k^T
+
+- ``A`` (3, D) and the pooled intercept ``a`` (3,): ridge regression of
+  ``y`` on ``x`` over all of the emotion's frames, penalty ``lam_global``;
+- ``b_k`` (3,) and ``D_k`` (3, D): ridge regression of the residual
+  ``y - x A^T`` on ``x`` over the frames the codebook labels ``k``, penalty
+  ``lam_cluster``: ``D_k`` is shrunk toward zero, i.e. the cluster's map
+  toward the pooled one, while its intercept is free. A cluster with fewer
+  than ``min_frames`` frames for the emotion uses the pooled model
+  (``b_k = a``, ``D_k = 0``), and that is recorded.
+
+Intercepts are never penalised (the data are centred first), as in
+:class:`sklearn.linear_model.Ridge`. This is the conditional mean of a joint
+Gaussian of (prosody window, pose) per cluster whose cross-covariance is
+shrunk to the emotion's pooled one: a GMM regression in the sense of Toda et
+al. (2007), used for head motion by Le et al. (2012).
+"""
+from __future__ import annotations
+
+import numbers
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+from scipy import linalg
+
+from bayeshead._errors import BayesheadError, FileFormatError, InputError
+from bayeshead.data.emotions import EMOTIONS, normalize_emotion
+
+__all__ = ["PoseRegression", "stack_window", "upsample_poses"]
+
+
+def stack_window(features, half_width: int) -> np.ndarray:
+    """Stack the frames ``t - w ... t + w`` of every frame ``t`` side by side.
+
+    Parameters
+    ----------
+    features : array_like, shape (T, F)
+        Frames (here z-normalised prosody at 60 Hz).
+    half_width : int >= 0
+        ``w``; the first and last frames are repeated beyond the ends.
+
+    Returns
+    -------
+    ndarray, shape (T, (2 w + 1) F)
+        Column ``i F + f`` is feature ``f`` of frame ``t - w + i``.
+    """
+    z = np.asarray(features, dtype=np.float64)
+    w = _check_int(half_width, "half_width", 0)
+    if z.ndim != 2 or z.shape[0] < 1:
+        raise InputError(f"features: expected shape (T, F) with T >= 1, got {z.shape}")
+    t = z.shape[0]
+    pad = np.concatenate([np.repeat(z[:1], w, axis=0), z, np.repeat(z[-1:], w, axis=0)])
+    return np.concatenate([pad[i : i + t] for i in range(2 * w + 1)], axis=1)
+
+
+def upsample_poses(poses, n_frames: int, *, factor: int = 2) -> np.ndarray:
+    """Bring a pose path from the prosody rate to the motion rate by holding each frame.
+
+    Frame ``i`` covers output frames ``factor i ... factor i + factor - 1``
+    (as :func:`bayeshead.models.composite.upsample_path` does for labels); the
+    result is cut to ``n_frames`` or extended by holding the last pose.
+
+    Parameters
+    ----------
+    poses : array_like, shape (..., T', 3)
+        Degrees at the low rate.
+    n_frames : int >= 1
+    factor : int >= 1
+
+    Returns
+    -------
+    ndarray, shape (..., n_frames, 3)
+    """
+    p = np.asarray(poses, dtype=np.float64)
+    if p.ndim < 2 or p.shape[-1] != 3 or p.shape[-2] < 1:
+        raise InputError(f"poses: expected shape (..., T, 3) with T >= 1, got {p.shape}")
+    n = _check_int(n_frames, "n_frames", 1)
+    out = np.repeat(p, _check_int(factor, "factor", 1), axis=-2)[..., :n, :]
+    if out.shape[-2] < n:
+        hold = np.repeat(out[..., -1:, :], n - out.shape[-2], axis=-2)
+        out = np.concatenate([out, hold], axis=-2)
+    return out
+
+
+def _ridge(X: np.ndarray, Y: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ridge regression with an unpenalised intercept: (coef (q, D), intercept (q,)).
+
+    Minimises ``|Y - X W^T - c|^2 + lam |W|^2``: centre, then solve
+    ``(Xc^T Xc + lam I) W^T = Xc^T Yc`` by Cholesky (what scikit-learn's
+    ``Ridge(alpha=lam)`` computes with its Cholesky solver).
+    """
+    x_mean, y_mean = X.mean(axis=0), Y.mean(axis=0)
+    Xc = X - x_mean
+    gram = Xc.T @ Xc
+    gram[np.diag_indices_from(gram)] += lam
+    coef = linalg.solve(gram, Xc.T @ (Y - y_mean), assume_a="pos").T
+    return coef, y_mean - coef @ x_mean
+
+
+class PoseRegression:
+    """``E[pose | prosody window, cluster]`` per emotion (see the module notes).
+
+    Parameters
+    ----------
+    half_width : int, default 15
+        ``w``: the window spans ``2 w + 1`` prosody frames (15: +-0.25 s at 60 Hz).
+    lam_global : float, default 10
+        Ridge penalty of the pooled map ``A`` (per emotion).
+    lam_cluster : float, default 3000
+        Ridge penalty of the per-cluster corrections ``D_k`` (shrinkage toward ``A``).
+    min_frames : int, default 60
+        Fewer frames of a cluster for an emotion (1 s at 60 Hz) -> the pooled model.
+
+    Attributes
+    ----------
+    emotions_ : tuple of str
+    n_clusters_, n_features_ : int
+        ``K`` and ``F`` (prosody features per frame).
+    coef_ : ndarray (E, 3, D)
+        ``A`` per emotion (degrees per unit of normalised prosody).
+    intercept_ : ndarray (E, 3)
+        The pooled intercept ``a`` (degrees).
+    cluster_coef_ : ndarray (E, K, 3, D)
+        ``D_k`` (zero for pooled clusters).
+    cluster_intercept_ : ndarray (E, K, 3)
+        ``b_k`` (degrees; ``a`` for pooled clusters).
+    n_frames_ : ndarray of int64 (E, K)
+        Training frames per emotion and cluster.
+    pooled_ : ndarray of bool (E, K)
+        Where the pooled model is used.
+    """
+
+    _ARRAY_FIELDS = ("coef", "intercept", "cluster_coef", "cluster_intercept", "n_frames", "pooled")
+
+    def __init__(self, *, half_width: int = 15, lam_global: float = 10.0, lam_cluster: float = 3000.0, min_frames: int = 60):
+        self.half_width = half_width
+        self.lam_global = lam_global
+        self.lam_cluster = lam_cluster
+        self.min_frames = min_frames
+
+    def _check_settings(self) -> None:
+        _check_int(self.half_width, "half_width", 0)
+        _check_int(self.min_frames, "min_frames", 1)
+        for name in ("lam_global", "lam_cluster"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not np.isfinite(v) or v <= 0:
+                raise InputError(f"{name}: expected a finite ridge penalty > 0, got {v!r}")
+
+    @property
+    def n_window_features(self) -> int:
+        """``D``: features of a stacked window."""
+        return (2 * int(self.half_width) + 1) * self.n_features_
+
+    # ------------------------------------------------------------------ fit
+    def fit(self, prosody: Sequence, poses: Sequence, labels: Sequence, emotions: Sequence, *, n_clusters: int) -> PoseRegression:
+        """Fit on sentences: one entry per sentence in each sequence.
+
+        Parameters
+        ----------
+        prosody : sequence of array_like (T_u, F)
+            z-normalised prosody at 60 Hz.
+        poses : sequence of array_like (T_u, 3)
+            Head pose at 60 Hz in degrees (same frames).
+        labels : sequence of array_like of int (T_u,)
+            Codebook cluster of every frame, in ``[0, n_clusters)``.
+        emotions : sequence of str
+            Emotion of each sentence.
+        n_clusters : int
+            ``K``.
+        """
+        self._check_settings()
+        K = _check_int(n_clusters, "n_clusters", 1)
+        if not (len(prosody) == len(poses) == len(labels) == len(emotions)) or len(prosody) == 0:
+            raise InputError(
+                f"prosody, poses, labels, emotions: expected one entry per sentence each (at least one), got lengths "
+                f"{len(prosody)}, {len(poses)}, {len(labels)}, {len(emotions)}"
+            )
+        by_emotion: dict[str, list[int]] = {}
+        n_feat = None
+        for i, (z, y, lab, e) in enumerate(zip(prosody, poses, labels, emotions)):
+            z, y, lab = np.asarray(z), np.asarray(y), np.asarray(lab)
+            n_feat = z.shape[1] if n_feat is None and z.ndim == 2 else n_feat
+            if z.ndim != 2 or z.shape[0] < 1 or z.shape[1] != n_feat or y.shape != (z.shape[0], 3) or lab.shape != (z.shape[0],):
+                raise InputError(
+                    f"sentence {i}: expected prosody (T, {n_feat}), poses (T, 3) and labels (T,) with one T >= 1, "
+                    f"got {z.shape}, {y.shape}, {lab.shape}"
+                )
+            if not (np.all(np.isfinite(z)) and np.all(np.isfinite(y))):
+                raise InputError(f"sentence {i}: prosody and poses must be finite")
+            if not np.issubdtype(lab.dtype, np.integer) or lab.min() < 0 or lab.max() >= K:
+                raise InputError(f"sentence {i}: labels must be integers in [0, {K - 1}]")
+            by_emotion.setdefault(normalize_emotion(e, where=f"emotions[{i}]"), []).append(i)
+        self.emotions_ = tuple(e for e in EMOTIONS if e in by_emotion)
+        self.n_clusters_, self.n_features_ = K, int(n_feat)
+        E, D = len(self.emotions_), self.n_window_features
+        self.coef_ = np.zeros((E, 3, D))
+        self.intercept_ = np.zeros((E, 3))
+        self.cluster_coef_ = np.zeros((E, K, 3, D))
+        self.cluster_intercept_ = np.zeros((E, K, 3))
+        self.n_frames_ = np.zeros((E, K), dtype=np.int64)
+        self.pooled_ = np.ones((E, K), dtype=bool)
+        for j, e in enumerate(self.emotions_):
+            idx = by_emotion[e]
+            X = np.concatenate([stack_window(prosody[i], self.half_width) for i in idx])
+            Y = np.concatenate([np.asarray(poses[i], dtype=np.float64) for i in idx])
+            L = np.concatenate([np.asarray(labels[i]) for i in idx])
+            self.coef_[j], self.intercept_[j] = _ridge(X, Y, float(self.lam_global))
+            residual = Y - X @ self.coef_[j].T
+            self.n_frames_[j] = np.bincount(L, minlength=K)
+            for k in range(K):
+                if self.n_frames_[j, k] < self.min_frames:
+                    self.cluster_intercept_[j, k] = self.intercept_[j]
+                    continue
+                sel = L == k
+                self.cluster_coef_[j, k], self.cluster_intercept_[j, k] = _ridge(X[sel], residual[sel], float(self.lam_cluster))
+                self.pooled_[j, k] = False
+        return self
+
+    # ------------------------------------------------------------- predict
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "coef_"):
+            raise BayesheadError("PoseRegression: not fitted yet; call fit(...) or from_arrays(...)")
+
+    def _index(self, emotion) -> int:
+        self._check_fitted()
+        e = normalize_emotion(emotion, where="emotion")
+        if e not in self.emotions_:
+            raise InputError(f"emotion: the pose regression has no {e!r} model; it was fitted on {', '.join(self.emotions_)}")
+        return self.emotions_.index(e)
+
+    def predict(self, prosody, emotion) -> np.ndarray:
+        """``E[y_t | x_t, k]`` for every frame and cluster.
+
+        Parameters
+        ----------
+        prosody : array_like, shape (T, F)
+            z-normalised prosody at 60 Hz.
+        emotion : str
+
+        Returns
+        -------
+        ndarray, shape (T, K, 3)
+            Degrees.
+        """
+        j = self._index(emotion)
+        z = np.asarray(prosody, dtype=np.float64)
+        if z.ndim != 2 or z.shape[1] != self.n_features_:
+            raise InputError(f"prosody: expected shape (T, {self.n_features_}), got {z.shape}")
+        X = stack_window(z, self.half_width)
+        pooled = X @ self.coef_[j].T  # (T, 3)
+        return pooled[:, None, :] + self.cluster_intercept_[j][None] + np.einsum("td,kqd->tkq", X, self.cluster_coef_[j])
+
+    # ------------------------------------------------------------- storage
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Everything learned, plus the settings, as plain numeric arrays (see :meth:`from_arrays`)."""
+        self._check_fitted()
+        out = {name: np.array(getattr(self, name + "_"), copy=True) for name in self._ARRAY_FIELDS}
+        out["emotion_codes"] = np.array([EMOTIONS.index(e) for e in self.emotions_], dtype=np.int64)
+        out["half_width"] = np.array(int(self.half_width), dtype=np.int64)
+        out["min_frames"] = np.array(int(self.min_frames), dtype=np.int64)
+        out["lam_global"] = np.array(float(self.lam_global))
+        out["lam_cluster"] = np.array(float(self.lam_cluster))
+        out["n_features"] = np.array(int(self.n_features_), dtype=np.int64)
+        return out
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray]) -> PoseRegression:
+        """Rebuild a fitted regression from :meth:`to_arrays` output (FileFormatError if inconsistent)."""
+        try:
+            get = {name: np.asarray(arrays[name]) for name in (*cls._ARRAY_FIELDS, "emotion_codes")}
+            settings = {name: np.asarray(arrays[name]).item() for name in ("half_width", "min_frames", "lam_global", "lam_cluster", "n_features")}
+        except KeyError as exc:
+            raise FileFormatError(f"pose regression arrays: missing {exc.args[0]!r}") from None
+        except ValueError:
+            raise FileFormatError("pose regression arrays: settings must be scalars") from None
+        n_features = settings.pop("n_features")
+        self = cls(**settings)
+        try:
+            self._check_settings()
+        except InputError as exc:
+            raise FileFormatError(f"pose regression arrays: {exc}") from None
+        codes = get["emotion_codes"]
+        if codes.ndim != 1 or not np.issubdtype(codes.dtype, np.integer) or np.any((codes < 0) | (codes >= len(EMOTIONS))):
+            raise FileFormatError(f"pose regression arrays: bad emotion codes {codes.tolist()}")
+        E = codes.shape[0]
+        K = get["n_frames"].shape[1] if get["n_frames"].ndim == 2 else -1
+        if not isinstance(n_features, int) or n_features < 1:
+            raise FileFormatError(f"pose regression arrays: n_features must be a positive integer, got {n_features!r}")
+        D = (2 * self.half_width + 1) * n_features
+        shapes = {
+            "coef": (E, 3, D), "intercept": (E, 3), "cluster_coef": (E, K, 3, D), "cluster_intercept": (E, K, 3),
+            "n_frames": (E, K), "pooled": (E, K),
+        }
+        for name, shape in shapes.items():
+            if get[name].shape != shape:
+                raise FileFormatError(f"pose regression arrays: {name} must have shape {shape}, got {get[name].shape}")
+        for name in ("coef", "intercept", "cluster_coef", "cluster_intercept"):
+            if get[name].dtype.kind != "f" or not np.all(np.isfinite(get[name])):
+                raise FileFormatError(f"pose regression arrays: {name} must be finite floats")
+        self.emotions_ = tuple(EMOTIONS[int(c)] for c in codes)
+        self.n_clusters_, self.n_features_ = int(K), int(n_features)
+        for name in ("coef", "intercept", "cluster_coef", "cluster_intercept"):
+            setattr(self, name + "_", get[name].astype(np.float64))
+        self.n_frames_ = get["n_frames"].astype(np.int64)
+        self.pooled_ = get["pooled"].astype(bool)
+        return self
+
+
+def _check_int(value, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < minimum:
+        raise InputError(f"{name}: expected an integer >= {minimum}, got {value!r}")
+    return int(value)

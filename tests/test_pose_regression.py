@@ -1,0 +1,190 @@
+"""The prosody-to-pose regression per emotion and cluster (bayeshead.models.pose_regression).
+
+Oracle: scikit-learn's Ridge for every ridge fit (the pooled map and each
+cluster's correction on the residual), and the formula
+E[y | x, k] = x A^T + b_k + x D_k^T written out.
+"""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+from sklearn.linear_model import Ridge
+
+from bayeshead import FileFormatError, InputError
+from bayeshead.models.pose_regression import (
+    PoseRegression,
+    stack_window,
+    upsample_poses,
+)
+
+K, F = 4, 6
+MAPS = np.random.default_rng(0).normal(0.0, 0.5, size=(K, 3, 3 * F))
+"""The true per-cluster maps of a window of 3 frames to the pose."""
+
+
+def make_data(rng, n_sentences=6, emotions=("neutral", "anger"), small_cluster=3):
+    """Sentences whose pose is a cluster-dependent linear map of the window plus noise.
+
+    Cluster ``small_cluster`` is given a handful of frames only (below ``min_frames``).
+    """
+    prosody, poses, labels, emos = [], [], [], []
+    for e in emotions:
+        for _ in range(n_sentences):
+            t = int(rng.integers(150, 250))
+            z = rng.standard_normal((t, F))
+            lab = np.repeat(rng.integers(0, K - 1, size=t // 25 + 1), 25)[:t]
+            lab[rng.integers(t)] = small_cluster
+            x = stack_window(z, 1)
+            y = np.einsum("td,tqd->tq", x, MAPS[lab]) + 3.0 * lab[:, None] + 0.1 * rng.standard_normal((t, 3))
+            prosody.append(z), poses.append(y), labels.append(lab), emos.append(e)
+    return prosody, poses, labels, emos
+
+
+@pytest.fixture(scope="module")
+def data():
+    return make_data(np.random.default_rng(3))
+
+
+@pytest.fixture(scope="module")
+def fitted(data):
+    return PoseRegression(half_width=2, lam_global=10.0, lam_cluster=50.0, min_frames=30).fit(*data, n_clusters=K)
+
+
+def test_stack_window_is_the_padded_window():
+    z = np.arange(12.0).reshape(4, 3)
+    x = stack_window(z, 1)
+    assert x.shape == (4, 9)
+    np.testing.assert_array_equal(x[0], np.r_[z[0], z[0], z[1]])  # edge-padded
+    np.testing.assert_array_equal(x[2], np.r_[z[1], z[2], z[3]])
+    np.testing.assert_array_equal(x[3], np.r_[z[2], z[3], z[3]])
+    np.testing.assert_array_equal(stack_window(z, 0), z)
+    with pytest.raises(InputError, match="half_width"):
+        stack_window(z, -1)
+
+
+def test_every_ridge_is_scikit_learns(data, fitted):
+    prosody, poses, labels, emos = data
+    for j, e in enumerate(fitted.emotions_):
+        idx = [i for i, x in enumerate(emos) if x == e]
+        X = np.concatenate([stack_window(prosody[i], 2) for i in idx])
+        Y = np.concatenate([poses[i] for i in idx])
+        L = np.concatenate([labels[i] for i in idx])
+        ref = Ridge(alpha=10.0).fit(X, Y)
+        np.testing.assert_allclose(fitted.coef_[j], ref.coef_, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(fitted.intercept_[j], ref.intercept_, rtol=1e-8, atol=1e-10)
+        residual = Y - X @ fitted.coef_[j].T
+        for k in range(K):
+            assert fitted.n_frames_[j, k] == np.sum(L == k)
+            if fitted.pooled_[j, k]:
+                continue
+            rk = Ridge(alpha=50.0).fit(X[L == k], residual[L == k])
+            np.testing.assert_allclose(fitted.cluster_coef_[j, k], rk.coef_, rtol=1e-8, atol=1e-10)
+            np.testing.assert_allclose(fitted.cluster_intercept_[j, k], rk.intercept_, rtol=1e-8, atol=1e-10)
+
+
+def test_small_clusters_use_the_pooled_map(fitted):
+    assert np.all(fitted.pooled_ == (fitted.n_frames_ < 30))
+    assert fitted.pooled_[:, 3].all() and not fitted.pooled_[:, :3].any()
+    for j in range(len(fitted.emotions_)):
+        np.testing.assert_array_equal(fitted.cluster_coef_[j, 3], 0.0)
+        np.testing.assert_array_equal(fitted.cluster_intercept_[j, 3], fitted.intercept_[j])
+
+
+def test_predict_is_the_conditional_mean_formula(data, fitted):
+    z = data[0][0]
+    pred = fitted.predict(z, "neutral")
+    assert pred.shape == (z.shape[0], K, 3)
+    X = stack_window(z, 2)
+    j = fitted.emotions_.index("neutral")
+    for k in range(K):
+        expected = X @ fitted.coef_[j].T + fitted.cluster_intercept_[j, k] + X @ fitted.cluster_coef_[j, k].T
+        np.testing.assert_allclose(pred[:, k], expected, rtol=1e-12, atol=1e-12)
+    with pytest.raises(InputError, match="no 'sadness' model"):
+        fitted.predict(z, "sadness")
+    with pytest.raises(InputError, match="prosody"):
+        fitted.predict(z[:, :3], "neutral")
+
+
+def test_it_learns_a_cluster_dependent_map(rng):
+    """On data from per-cluster linear maps (window matching, noise sd 0.1), with small penalties, the
+    prediction at the true cluster reproduces the pose far better than the pooled map alone."""
+    prosody, poses, labels, emos = make_data(rng, n_sentences=8, emotions=("happiness",))
+    reg = PoseRegression(half_width=1, lam_global=1e-3, lam_cluster=1e-3, min_frames=30).fit(
+        prosody, poses, labels, emos, n_clusters=K
+    )
+    z, y, lab = make_data(np.random.default_rng(99), n_sentences=1, emotions=("happiness",))[:3]
+    pred = reg.predict(z[0], "happiness")[np.arange(lab[0].size), lab[0]]
+    pooled = stack_window(z[0], 1) @ reg.coef_[0].T + reg.intercept_[0]
+    keep = ~reg.pooled_[0, lab[0]]
+    err_k = np.sqrt(np.mean((pred - y[0])[keep] ** 2))
+    err_pooled = np.sqrt(np.mean((pooled - y[0])[keep] ** 2))
+    assert err_k < 0.2 and err_k < 0.1 * err_pooled, (err_k, err_pooled)
+
+
+@pytest.mark.reproducibility
+def test_arrays_round_trip_through_npz_without_pickle(data, fitted):
+    arrays = fitted.to_arrays()
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    buf.seek(0)
+    with np.load(buf, allow_pickle=False) as f:
+        back = PoseRegression.from_arrays({k: f[k] for k in f.files})
+    assert back.emotions_ == fitted.emotions_ and back.half_width == 2 and back.lam_cluster == 50.0
+    z = data[0][3]
+    assert back.predict(z, "anger").tobytes() == fitted.predict(z, "anger").tobytes()
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda a: a.pop("cluster_coef"), "missing 'cluster_coef'"),
+        (lambda a: a.update(coef=a["coef"][:, :, :-1]), "coef must have shape"),
+        (lambda a: a.update(lam_global=np.array(-1.0)), "lam_global"),
+        (lambda a: a.update(emotion_codes=np.array([0, 9])), "emotion codes"),
+        (lambda a: a.update(intercept=np.full_like(a["intercept"], np.nan)), "finite"),
+    ],
+)
+def test_bad_arrays_are_refused(fitted, edit, match):
+    arrays = fitted.to_arrays()
+    edit(arrays)
+    with pytest.raises(FileFormatError, match=match):
+        PoseRegression.from_arrays(arrays)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"half_width": -1}, "half_width: expected an integer >= 0, got -1"),
+        ({"half_width": 1.5}, "half_width"),
+        ({"lam_global": 0.0}, r"lam_global: expected a finite ridge penalty > 0, got 0\.0"),
+        ({"lam_cluster": np.inf}, "lam_cluster"),
+        ({"min_frames": 0}, "min_frames"),
+    ],
+)
+def test_bad_settings(data, kwargs, match):
+    with pytest.raises(InputError, match=match):
+        PoseRegression(**kwargs).fit(*data, n_clusters=K)
+
+
+def test_bad_training_data(data):
+    prosody, poses, labels, emos = data
+    with pytest.raises(InputError, match="one entry per sentence"):
+        PoseRegression().fit(prosody, poses[:-1], labels, emos, n_clusters=K)
+    with pytest.raises(InputError, match="labels must be integers"):
+        PoseRegression().fit(prosody, poses, [lab + K for lab in labels], emos, n_clusters=K)
+    with pytest.raises(InputError, match="sentence 0"):
+        PoseRegression().fit([p[:-1] for p in prosody], poses, labels, emos, n_clusters=K)
+
+
+def test_upsample_poses_holds_each_frame():
+    y = np.arange(9.0).reshape(3, 3)
+    np.testing.assert_array_equal(upsample_poses(y, 6), np.repeat(y, 2, axis=0))
+    np.testing.assert_array_equal(upsample_poses(y, 5), np.repeat(y, 2, axis=0)[:5])
+    np.testing.assert_array_equal(upsample_poses(y, 8)[6:], [y[2], y[2]])
+    assert upsample_poses(np.stack([y, y]), 6).shape == (2, 6, 3)
+    with pytest.raises(InputError, match="n_frames"):
+        upsample_poses(y, 0)
+    with pytest.raises(InputError, match="poses"):
+        upsample_poses(y[:, :2], 4)
