@@ -14,6 +14,9 @@ from bayeshead._errors import InputError
 KEY_STEP = 20
 """Key-point spacing in 120 Hz frames: 6 key-points per second."""
 
+METHODS = ("regression", "paper")
+"""The synthesis methods (see :mod:`bayeshead.synthesis.synthesizer`); the first is the default."""
+
 
 def _check_alpha(alpha) -> float:
     """A model's (or a caller's) noise attenuation as a float; anything ``float()`` takes, finite and >= 0."""

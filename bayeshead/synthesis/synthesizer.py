@@ -50,12 +50,12 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.distance import cdist
 
-from bayeshead._errors import BayesheadError, FileFormatError, InputError
+from bayeshead._errors import BayesheadError, InputError
 from bayeshead._random import as_generator
 from bayeshead.analysis.cca import motion_at_prosody_rate
 from bayeshead.data.corpus import MOTION_RATE, PROSODY_FEATURES, PROSODY_RATE, Corpus
 from bayeshead.data.emotions import EMOTIONS, normalize_emotion
-from bayeshead.features.normalize import ProsodyStats, normalize, prosody_stats
+from bayeshead.features.normalize import normalize, prosody_stats
 from bayeshead.models.bigram import BigramModel
 from bayeshead._parallel import check_n_jobs
 from bayeshead.models.cluster_hmm import ClusterHMMSet
@@ -64,14 +64,11 @@ from bayeshead.models.insertion import fit_insertion, segments_per_second
 from bayeshead.models.pose_regression import PoseRegression, upsample_poses
 from bayeshead.models.segments import group_label_sequences, group_segments, labels_to_prosody_rate, segment_labels
 from bayeshead.models.vq import LBGQuantizer
-from bayeshead.synthesis._options import KEY_STEP, _check_alpha  # KEY_STEP also re-exported from here
+from bayeshead.synthesis._options import KEY_STEP, METHODS, _check_alpha  # KEY_STEP also re-exported from here
 from bayeshead.synthesis.trajectory import Trajectory, synthesize_pose_trajectory
 
 DEFAULT_ALPHA = 0.5
 """Default noise attenuation of eq. 6 (see the module docstring)."""
-
-METHODS = ("regression", "paper")
-"""The synthesis methods (see the module docstring); the first is the default."""
 
 REGRESSION_KEY_STEP = 10
 """Key-point spacing of ``method="regression"`` in 120 Hz frames: 12 key-points per second.
@@ -649,31 +646,9 @@ class HeadMotionSynthesizer:
 
     def to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
         """(JSON-ready metadata, plain arrays) describing the fitted model."""
-        self._check_fitted()
-        speakers = sorted(self.speaker_stats_)
-        arrays = {"codebook_means": self.means_, "codebook_covariances": self.covariances_}
-        arrays.update({f"hmm_{k}": v for k, v in self.hmms_.to_arrays().items()})
-        arrays.update({f"bigram_{k}": v for k, v in self.bigram_.to_arrays().items()})
-        arrays["speaker_mean"] = np.stack([self.speaker_stats_[s].mean for s in speakers])
-        arrays["speaker_std"] = np.stack([self.speaker_stats_[s].std for s in speakers])
-        arrays["speaker_n_frames"] = np.array([self.speaker_stats_[s].n_frames for s in speakers], dtype=np.int64)
-        # per emotion, in the order of meta["emotions"]; NaN: not recorded
-        arrays["insertion"] = np.array([self.insertion_[e] for e in self.emotions_], dtype=np.float64)
-        for name in ("segment_rate", "decoded_segment_rate"):
-            rates = getattr(self, name + "_")
-            arrays[name] = np.array([rates.get(e, np.nan) for e in self.emotions_], dtype=np.float64)
-        if self.method == "regression":
-            arrays.update({f"pose_{k}": v for k, v in self.pose_regression_.to_arrays().items()})
-        meta = {
-            "model": "HeadMotionSynthesizer",
-            "settings": self._settings(),
-            "emotions": list(self.emotions_),
-            "speakers": speakers,
-            "train_ids": list(self.train_ids_),
-            "prosody_features": list(PROSODY_FEATURES),
-            "rates_hz": {"motion": MOTION_RATE, "prosody": PROSODY_RATE},
-        }
-        return meta, arrays
+        from bayeshead.synthesis._model_arrays import model_to_arrays
+
+        return model_to_arrays(self)
 
     @classmethod
     def from_arrays(cls, meta: dict, arrays: dict) -> "HeadMotionSynthesizer":
@@ -683,77 +658,9 @@ class HeadMotionSynthesizer:
         existed) has no ``method`` setting: it is the paper's method, without
         insertion term, and loads as ``method="paper"``.
         """
-        if meta.get("model") != "HeadMotionSynthesizer":
-            raise FileFormatError(f"model.json: not a HeadMotionSynthesizer (model={meta.get('model')!r})")
-        legacy = meta.get("format_version") == 1
-        settings = meta.get("settings")
-        if not isinstance(settings, dict):
-            raise FileFormatError(f"model.json: settings must be a JSON object, got {type(settings).__name__}")
-        settings = dict(settings)
-        if legacy:
-            settings.setdefault("method", "paper")
-        elif "method" not in settings:
-            raise FileFormatError(f"model.json: settings.method is missing (expected one of {', '.join(METHODS)})")
-        try:
-            self = cls(**settings)
-            self.means_ = np.asarray(arrays["codebook_means"], dtype=np.float64)
-            self.covariances_ = np.asarray(arrays["codebook_covariances"], dtype=np.float64)
-            self.hmms_ = ClusterHMMSet.from_arrays({k[4:]: v for k, v in arrays.items() if k.startswith("hmm_")})
-            self.bigram_ = BigramModel.from_arrays({k[7:]: v for k, v in arrays.items() if k.startswith("bigram_")})
-            speakers = list(meta["speakers"])
-            self.speaker_stats_ = {
-                s: ProsodyStats(arrays["speaker_mean"][i], arrays["speaker_std"][i], int(arrays["speaker_n_frames"][i]))
-                for i, s in enumerate(speakers)
-            }
-            self.emotions_ = tuple(normalize_emotion(e) for e in meta["emotions"])
-            self.train_ids_ = tuple(str(x) for x in meta["train_ids"])
-            n_e = len(self.emotions_)
-            per_emotion = {}
-            for name in ("insertion", "segment_rate", "decoded_segment_rate"):
-                if legacy and name not in arrays:
-                    per_emotion[name] = np.zeros(n_e) if name == "insertion" else np.full(n_e, np.nan)
-                    continue
-                values = np.asarray(arrays[name], dtype=np.float64)
-                if values.shape != (n_e,):
-                    raise ValueError(f"{name} has shape {values.shape}, expected one value per emotion ({n_e},)")
-                per_emotion[name] = values
-            if not np.all(np.isfinite(per_emotion["insertion"])):
-                raise ValueError("insertion must be finite")
-            self.insertion_ = {e: float(v) for e, v in zip(self.emotions_, per_emotion["insertion"])}
-            for name in ("segment_rate", "decoded_segment_rate"):
-                setattr(self, name + "_", {e: float(v) for e, v in zip(self.emotions_, per_emotion[name]) if np.isfinite(v)})
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
-            raise FileFormatError(f"model: incomplete or inconsistent parameters ({type(exc).__name__}: {exc})") from None
-        k = self.means_.shape[0] if self.means_.ndim == 2 else -1
-        if self.means_.shape != (k, 3) or self.covariances_.shape != (k, 3, 3) or k != self.n_clusters:
-            raise FileFormatError(f"model: codebook shapes {self.means_.shape}, {self.covariances_.shape} do not match K={self.n_clusters}")
-        # the settings must describe the arrays: a hand-edited model.json fails here, not in a later synth
-        s = np.shape(self.hmms_.log_start_)[-1]
-        if self.n_states != s or isinstance(self.n_states, bool):
-            raise FileFormatError(f"model.json: settings.n_states is {self.n_states!r}, the HMM arrays have {s} states")
-        try:
-            self._check_options()
-            for name in ("grammar_scale", "pseudo_count"):
-                value = getattr(self, name)
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
-                    raise InputError(f"{name}: expected a finite number >= 0, got {value!r}")
-        except InputError as exc:
-            raise FileFormatError(f"model.json: settings.{exc}") from None
-        self.key_step_ = self._method_key_step()
-        if self.method == "regression":
-            reg = PoseRegression.from_arrays({k[5:]: v for k, v in arrays.items() if k.startswith("pose_")})
-            wanted = (self.window, float(self.lam_global), float(self.lam_cluster), self.min_cluster_frames,
-                      self.emotions_, self.n_clusters, len(PROSODY_FEATURES))
-            found = (reg.half_width, reg.lam_global, reg.lam_cluster, reg.min_frames, reg.emotions_, reg.n_clusters_,
-                     reg.n_features_)
-            if wanted != found:
-                raise FileFormatError(
-                    "model.json: settings (window, lam_global, lam_cluster, min_cluster_frames, emotions, n_clusters, "
-                    f"features) {wanted} do not describe the pose regression arrays {found}"
-                )
-            self.pose_regression_ = reg
-        self._composites = {}
-        return self
+        from bayeshead.synthesis._model_arrays import model_from_arrays
+
+        return model_from_arrays(cls, meta, arrays)
 
     def save(self, path, *, force: bool = False) -> Path:
         """Write the model folder (``model.json`` + ``arrays.npz``) atomically."""

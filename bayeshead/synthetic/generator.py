@@ -2,14 +2,9 @@
 
 The process (documented in full in ``data_synthetic/README.md``):
 
-1. A *sentence skeleton* is drawn once per sentence id (see
-   :mod:`bayeshead.synthetic.skeleton`): syllables grouped in
-   words and phrases, relative syllable durations, onset/coda fractions (the
-   voiced nucleus), stressed syllables, pitch accents with their strengths,
-   phrase command amplitudes, and the head directions attached to accents and
-   phrases. Every emotion renders the same skeleton, as in the paper's corpus
-   (the same sentences spoken in each emotion), so renditions can be aligned
-   by DTW.
+1. A *sentence skeleton* is drawn once per sentence id, and every emotion
+   renders the same one (:mod:`bayeshead.synthetic.skeleton` says what it
+   holds).
 2. A *rendition* (sentence x emotion x speaker) scales the timing by the
    emotion's tempo (with small jitter), builds ``ln F0`` from Fujisaki phrase
    and accent commands, voices the syllable nuclei only, and builds the
