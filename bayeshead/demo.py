@@ -171,8 +171,8 @@ def _synth_stage(model, corpus, folder: Path, seed: int, n_takes: int = 5, calib
     lines = [
         "## Synthesized takes",
         "",
-        f"For one held-out sentence per emotion: the paper's MAP output (`synthesis.png`, Fig. 3) and "
-        f"{n_takes} posterior takes (FFBS cluster paths, "
+        f"For one held-out sentence per emotion: the model's MAP output (`synthesis.png`, laid out as the paper's "
+        f"Fig. 3) and {n_takes} posterior takes (FFBS cluster paths, "
         + ("alpha and gains drawn from the calibration posterior, " if calibration is not None else "")
         + "fresh noise) with their 90 % pointwise band.",
         "",
