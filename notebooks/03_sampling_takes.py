@@ -383,3 +383,22 @@ for p in written[:2]:
 
 # %%
 shutil.rmtree(workdir)  # remove the temporary folder
+
+# %% [markdown]
+# ## Does the motion follow the speech?
+#
+# `evaluate` scores the model on the held-out sentences against systems
+# that ignore *this* sentence's speech (the model driven by another
+# sentence's prosody, a random walk on the bigram, a still head, another
+# sentence's recording) and against a plain learned map, a ridge regression
+# from a window of prosody to the angles. Every metric of the protocol is
+# reported as mean ± SE over the sentences, with paired differences; the
+# figure shows them per emotion (see *Evaluation* in the method pages).
+
+# %%
+from bayeshead.evaluation.evaluate import evaluate
+from bayeshead.evaluation.plots import plot_protocol
+
+ev = evaluate(model, corpus, rng=SEED, n_bootstrap=100)
+print(ev.protocol.format(metrics=["cca", "segments_per_second", "velocity_sd_ratio"]))
+display(plot_protocol(ev.protocol, metrics=["cca", "pearson", "bas", "fd", "segments_per_second", "velocity_sd_ratio"]))
