@@ -327,7 +327,7 @@ def model_dir(work):
 @FUZZ
 @given(key=st.sampled_from(["bayeshead_file", "format_version", "model_id", "settings", None]), value=json_values)
 def test_model_reader_on_edited_json(work, model_dir, key, value):
-    from bayeshead.models.store import arrays_digest, read_model_dir
+    from bayeshead.models.store import READABLE_FORMAT_VERSIONS, arrays_digest, read_model_dir
 
     d = work / "model_edit"
     shutil.rmtree(d, ignore_errors=True)
@@ -342,8 +342,9 @@ def test_model_reader_on_edited_json(work, model_dir, key, value):
         got, arrays = read_model_dir(d)
     except EXPECTED:
         return
-    # only a file that still says what it is, in this version, with its own arrays, loads
-    assert got["bayeshead_file"] == "model" and got["format_version"] == 1 and type(got["format_version"]) is int
+    # only a file that still says what it is, in a version this bayeshead reads, with its own arrays, loads
+    assert got["bayeshead_file"] == "model" and type(got["format_version"]) is int
+    assert got["format_version"] in READABLE_FORMAT_VERSIONS
     assert got["model_id"] == arrays_digest(arrays)
 
 
