@@ -18,6 +18,12 @@ for this machine's kernel fails here rather than on the next machine:
 
 Each child first checks with threadpoolctl that the setting took effect,
 so a setting that is silently ignored cannot pass as a variation.
+
+Each variation reruns the reproducibility tests (2.5-3 min here), so
+``make test`` runs one that changes both at once, the oldest kernel on one
+thread (``Prescott+1-thread``, the setting a bug report from another machine
+is first reproduced with); ``BAYESHEAD_BLAS_MATRIX=full`` runs the four
+single variations above instead (about 11 min).
 """
 from __future__ import annotations
 
@@ -31,12 +37,14 @@ import pytest
 
 from conftest import REPO
 
-VARIATIONS = {
+FULL_MATRIX = {
     "1-thread": {"OMP_NUM_THREADS": "1"},
     "2-threads": {"OMP_NUM_THREADS": "2"},
     "Haswell": {"OPENBLAS_CORETYPE": "Haswell"},
     "Prescott": {"OPENBLAS_CORETYPE": "Prescott"},
 }
+COMBINED = {"Prescott+1-thread": {"OPENBLAS_CORETYPE": "Prescott", "OMP_NUM_THREADS": "1"}}
+VARIATIONS = FULL_MATRIX if os.environ.get("BAYESHEAD_BLAS_MATRIX", "").lower() == "full" else COMBINED
 # the kernel threadpoolctl reports for each OPENBLAS_CORETYPE: numpy's OpenBLAS build
 # has no separate Prescott kernel set and runs its oldest one, reported as "Katmai"
 # (measured: its float sums differ from both the machine's own kernel and Haswell's)
