@@ -31,7 +31,6 @@ N_TAKES = 100
 def _breakdown(model, prosody) -> dict:
     """Seconds of each stage of one MAP synthesis of ``prosody`` (single calls, warm)."""
     from bayeshead.models.composite import upsample_path
-    from bayeshead.synthesis.synthesizer import KEY_STEP
     from bayeshead.synthesis.trajectory import synthesize_trajectory
 
     t0 = time.perf_counter()
@@ -40,7 +39,7 @@ def _breakdown(model, prosody) -> dict:
     dec = model.composite(EMOTION).viterbi(em)
     t2 = time.perf_counter()
     path = upsample_path(dec.clusters, 2 * dec.clusters.shape[0])
-    synthesize_trajectory(path, model.means_, model.covariances_, alpha=model.alpha, step=KEY_STEP, rng=0)
+    synthesize_trajectory(path, model.means_, model.covariances_, alpha=model.alpha, step=model.key_step_, rng=0)
     t3 = time.perf_counter()
     return {"emissions_s": t1 - t0, "viterbi_s": t2 - t1, "trajectory_s": t3 - t2}
 

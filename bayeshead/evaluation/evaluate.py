@@ -12,7 +12,9 @@
     baseline with matched smoothness makes the comparison fair;
   * *bigram walk* (``cca_walk``): a random walk on the emotion's bigram with
     geometric segment durations of the emotion's mean segment length, rendered
-    through the same noise + SQUAD chain.
+    through the same noise + SQUAD chain at the model's key-point spacing
+    (its cluster means as the base poses: without speech there is no
+    regression input), so that it is as smooth as the model's output.
 - Table I statistics (motion coefficient, range, velocity) of the synthesized
   motion beside those of the originals.
 - The KL distance rate between the emotion HMMs of every cluster (Do 2003;
@@ -63,7 +65,7 @@ from bayeshead.evaluation.kldr import GaussianHMM, kldr_matrix
 from bayeshead.evaluation.metrics import DEFAULT_BAS_SIGMA
 from bayeshead.evaluation.protocol import DEFAULT_N_BOOTSTRAP, DEFAULT_N_TAKES, ProtocolResult, run_protocol
 from bayeshead.models.composite import upsample_path
-from bayeshead.synthesis.synthesizer import KEY_STEP, HeadMotionSynthesizer
+from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
 from bayeshead.synthesis.trajectory import synthesize_trajectory
 
 
@@ -305,7 +307,7 @@ def evaluate(
         )
         walk60 = baseline_path(model, u.emotion, syn.clusters_60.shape[0], streams[3 * j + 2])
         walk = synthesize_trajectory(
-            upsample_path(walk60, n), model.means_, model.covariances_, alpha=a, step=KEY_STEP, rng=streams[3 * j + 2]
+            upsample_path(walk60, n), model.means_, model.covariances_, alpha=a, step=model.key_step_, rng=streams[3 * j + 2]
         ).angles
         if protocol:
             outputs.append({
