@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+from bayeshead.cli import _synth_outputs as O
 from bayeshead.cli import _types as T
 
 DEFAULT_CORPUS = Path(__file__).resolve().parents[2] / "data_synthetic" / "corpus.nc"
@@ -237,8 +238,9 @@ def cmd_synth(args) -> int:
         args.emotion = _emotion_option(args.emotion, "--emotion")
     if args.n_jobs is not None and not args.all:
         raise InputError("--n-jobs works with --all (one utterance runs in one process)")
+    template = O.prepare(args)
     if args.all:
-        return _synth_all(args)
+        return _synth_all(args, template)
     if args.wav is not None and args.emotion is None:
         raise InputError("--emotion is required with --wav")
     model = _load_model(args.model)
@@ -270,8 +272,9 @@ def cmd_synth(args) -> int:
         prosody, emotion, args.takes, rng=args.seed, mode=mode, speaker=speaker, n_frames=n_frames,
         temperature=args.temperature, alpha=args.alpha, transitions=transitions, calibration=calibration,
     )
+    takes = O.apply_user_gains(takes, O.user_gains(args))
     with atomic_dir(args.output, force=args.force) as tmp:
-        write_takes(tmp, takes.angles)
+        write_takes(tmp, takes.angles, **O.write_options(args, template))
         if not args.no_plot:
             from bayeshead.evaluation.plots import plot_synthesis, plot_takes
 
@@ -290,7 +293,7 @@ def cmd_synth(args) -> int:
         f"(mode {mode}, seed {args.seed})"
     )
     extra = ("" if args.no_plot else ", takes.png") + (", take_0.gif, take_0_strip.png" if args.preview else "")
-    _say(f"wrote {args.output}/take_0..{takes.n_takes - 1} (.csv, .bvh){extra}")
+    _say(f"wrote {args.output}/take_0..{takes.n_takes - 1} ({O.describe(args)}){extra}")
     return 0
 
 
@@ -312,7 +315,7 @@ def _sampling_sources(args, model):
     return mode, transitions, calibration
 
 
-def _synth_all(args) -> int:
+def _synth_all(args, template) -> int:
     """synth --all: every utterance of --corpus, one subfolder each (bayeshead.synthesis.batch)."""
     from bayeshead._errors import InputError
     from bayeshead._io import atomic_dir
@@ -342,9 +345,11 @@ def _synth_all(args) -> int:
         temperature=args.temperature, transitions=transitions, calibration=calibration, alpha=args.alpha,
         rng=args.seed, n_jobs=args.n_jobs, progress=sys.stderr.isatty(),
     )
+    gains = O.user_gains(args)
     with atomic_dir(args.output, force=args.force) as tmp:
         for u, takes in zip(corpus, results):
-            write_takes(tmp / u.utterance_id, takes.angles)
+            takes = O.apply_user_gains(takes, gains)
+            write_takes(tmp / u.utterance_id, takes.angles, **O.write_options(args, template))
             if not args.no_plot:
                 from bayeshead.evaluation.plots import plot_takes
 
@@ -354,7 +359,7 @@ def _synth_all(args) -> int:
                  "takes": args.takes, "calibrated": calibration is not None, "utterances": index}
         _write_json(tmp / "batch.json", batch, force=True)
     _say(f"synthesized {args.takes} take(s) for each of {len(corpus)} utterances of {args.corpus} (mode {mode}, seed {args.seed})")
-    _say(f"wrote {args.output}/<utterance>/take_0..{args.takes - 1} (.csv, .bvh){'' if args.no_plot else ', takes.png'}, batch.json")
+    _say(f"wrote {args.output}/<utterance>/take_0..{args.takes - 1} ({O.describe(args)}){'' if args.no_plot else ', takes.png'}, batch.json")
     return 0
 
 
@@ -594,7 +599,8 @@ def register(sub) -> None:
         help="draw each take's bigram from its Dirichlet posterior (mode posterior)",
     )
     p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
-    p.add_argument("-o", "--output", required=True, type=Path, help="output folder (take_<i>.csv/.bvh, takes.png)")
+    p.add_argument("-o", "--output", required=True, type=Path, help="output folder (take_<i>.csv/.bvh/.glb, takes.png)")
+    O.add_arguments(p)
     p.add_argument(
         "--uncalibrated", action="store_true",
         help="ignore the model's calibration posterior (default: use it when present; --alpha also disables it)",
