@@ -463,6 +463,16 @@ def test_calibrate_result_and_files(small, tmp_path):
     json.dumps(js, allow_nan=False)  # plain JSON types
     assert js["emotions"] == cal.summary() and js["n_walkers"] == 12 and js["n_steps"] == 60
     assert js["warnings"] == list(cal.warnings) and js["seconds_per_likelihood"] == cal.seconds_per_likelihood
+    # the posterior predictive check, against the stored draws computed here independently
+    check = js["predictive"]["neutral"]
+    assert list(check) == list(STATISTICS)
+    rep = cal.idata.posterior_predictive["statistics"].sel(emotion="neutral").values.reshape(-1, N_STATS)
+    obs = sents.observed_statistics()
+    for i, name in enumerate(STATISTICS):
+        assert check[name]["observed"] == pytest.approx(obs[i], rel=1e-12)
+        assert check[name]["ratio"] == pytest.approx(rep[:, i].mean() / obs[i], rel=1e-12)
+        assert check[name]["p"] == pytest.approx(np.count_nonzero(rep[:, i] >= obs[i]) / rep.shape[0], abs=1e-12)
+    assert "posterior predictive mean / corpus" in cal.format() and "velocity_std" in cal.format()
     from bayeshead.bayes.plots import plot_calibration
 
     fig = plot_calibration(cal, tmp_path / "calibration.png")

@@ -386,6 +386,30 @@ class Calibration:
                 if not min(r["ess_bulk"], r["ess_tail"]) >= ESS_MIN:
                     yield f"{e}: ESS of {p} is {min(r['ess_bulk'], r['ess_tail']):.0f} < {ESS_MIN} (bulk {r['ess_bulk']:.0f}, tail {r['ess_tail']:.0f})"
 
+    def predictive_check(self) -> dict:
+        """Per emotion, per statistic: the corpus' value against the posterior predictive.
+
+        ``{"observed", "predictive_mean", "ratio", "p"}``: ``ratio`` is the
+        predictive mean over the observed value (1: matched on average), ``p``
+        the posterior predictive p-value ``P(s_rep >= s_obs)`` over the draws
+        (near 0 or 1: the model cannot reproduce that statistic at any
+        plausible theta).
+        """
+        pred = self.idata.posterior_predictive["statistics"]
+        obs = self.idata.observed_data["statistics"]
+        out = {}
+        for e in self.emotions:
+            rep = np.asarray(pred.sel(emotion=e).values).reshape(-1, pred.sizes["statistic"])
+            o = np.asarray(obs.sel(emotion=e).values)
+            out[e] = {
+                str(name): {
+                    "observed": float(o[i]), "predictive_mean": float(rep[:, i].mean()),
+                    "ratio": float(rep[:, i].mean() / o[i]), "p": float(np.mean(rep[:, i] >= o[i])),
+                }
+                for i, name in enumerate(pred["statistic"].values.tolist())
+            }
+        return out
+
     def draws(self, emotion) -> np.ndarray:
         """Flattened posterior draws ``(n_walkers * n_draws, 4)``: alpha, gain_pitch, gain_yaw, gain_roll."""
         e = self._name(emotion)
@@ -394,7 +418,8 @@ class Calibration:
 
     def to_json_dict(self) -> dict:
         """The summary as plain JSON types: ``emotions.<e>.<param>.{mean, q05, q95, r_hat, ess_bulk, ess_tail,
-        autocorr_time}``, plus ``seconds``, ``seconds_per_likelihood``, the run settings and ``warnings``."""
+        autocorr_time}``, plus ``seconds``, ``seconds_per_likelihood``, the run settings, ``warnings`` and
+        ``predictive.<e>.<statistic>`` (:meth:`predictive_check`)."""
         return {
             "emotions": self.summary(),
             "seconds": float(self.seconds),
@@ -403,6 +428,7 @@ class Calibration:
             "n_steps": self.n_steps,
             "n_burn": self.n_burn,
             "warnings": list(self.warnings),
+            "predictive": self.predictive_check(),
         }
 
     def format(self) -> str:
@@ -415,6 +441,12 @@ class Calibration:
                     f"{r['ess_bulk']:>8.0f} {r['ess_tail']:>8.0f} {r['autocorr_time']:>6.1f}"
                 )
             lines.append(f"{e:<10} acceptance fraction {self.acceptance_fraction(e):.3f}")
+        check = self.predictive_check()
+        names = list(next(iter(check.values())))
+        lines.append("posterior predictive mean / corpus, per statistic:")
+        lines.append(f"{'emotion':<10} " + " ".join(f"{n:>13}" for n in names))
+        for e, row in check.items():
+            lines.append(f"{e:<10} " + " ".join(f"{row[n]['ratio']:>13.2f}" for n in names))
         lines.append(f"{self.seconds:.1f} s in total, {self.seconds_per_likelihood * 1e6:.1f} us per likelihood evaluation")
         lines += [f"warning: {w}" for w in self.warnings]
         return "\n".join(lines)
