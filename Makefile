@@ -34,8 +34,15 @@ setup: $(STAMP)
 demo: setup
 	$(BIN)/bayeshead demo -o $(DEMO_OUT) --force
 
-test: setup
-	$(BIN)/python -m pytest $(PYTEST_ARGS)
+# the mediapipe 0.10.21 wheel whose Apache-2.0 weights the shipped face model is built from:
+# tests/test_video_bundle.py rebuilds the bundle from it and checks the bytes
+MP_WHEELS := $(VENV)/wheels
+$(MP_WHEELS)/.mediapipe-0.10.21: | $(BIN)/python
+	$(BIN)/python -m pip download --quiet --disable-pip-version-check --no-deps -d $(MP_WHEELS) "mediapipe==0.10.21"
+	touch $@
+
+test: setup $(MP_WHEELS)/.mediapipe-0.10.21
+	BAYESHEAD_MEDIAPIPE_WHEEL=$(MP_WHEELS) $(BIN)/python -m pytest $(PYTEST_ARGS)
 
 test-fast: setup
 	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)

@@ -506,6 +506,8 @@ def cmd_demo(args) -> int:
 
 # ----------------------------------------------------------------------------
 def register(sub) -> None:
+    from bayeshead.cli import video_commands
+
     p_corpus = sub.add_parser("corpus", help="create, import, inspect and export corpora")
     csub = p_corpus.add_subparsers(dest="corpus_command", metavar="ACTION")
     csub.required = True
@@ -545,6 +547,7 @@ def register(sub) -> None:
     p.add_argument("-o", "--output", required=True, type=Path, help="output folder")
     p.add_argument("--force", action="store_true", help="replace an existing non-empty folder")
     p.set_defaults(func=cmd_corpus_export)
+    video_commands.register_corpus(csub)
 
     p = sub.add_parser("analyze", help="the paper's Table I statistics per emotion")
     p.add_argument("corpus", type=Path)
@@ -663,3 +666,5 @@ def register(sub) -> None:
     p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.set_defaults(func=cmd_demo)
+
+    video_commands.register(sub)

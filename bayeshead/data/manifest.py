@@ -15,6 +15,15 @@ and optionally ``speaker,sentence`` (no others). One row per utterance:
   tip). The markers are stored with the utterance, and when ``motion`` is
   empty the head pose is computed from them (Kabsch against the first frame,
   paper Sec. III);
+- ``video`` (optional column): a talking-head video (any container and codec
+  FFmpeg decodes; needs ``pip install bayeshead[video]``). When ``motion``
+  and ``markers`` are empty, the head pose comes from the video
+  (:func:`bayeshead.video.estimate_head_pose`, angles relative to the clip's
+  median pose), and when ``audio`` is empty, the prosody comes from its
+  audio track (decoded, mixed to mono and resampled to 16 kHz, aligned to
+  the first video frame; the utterance then stores no audio path, since the
+  video is not a WAV file). A video without an audio track gives motion
+  only, with a warning;
 - ``speaker`` (default ``"unknown"``) and ``sentence`` (default: the id).
 
 Paths are resolved relative to the folder of the manifest; absolute paths and
@@ -40,7 +49,7 @@ from bayeshead.data.resample import resample_rotations, warn_if_implausible_degr
 from bayeshead.features.markers import head_pose_from_markers, read_marker_csv
 
 REQUIRED_COLUMNS = ("utterance_id", "emotion", "audio", "motion")
-OPTIONAL_COLUMNS = ("speaker", "sentence", "markers")
+OPTIONAL_COLUMNS = ("speaker", "sentence", "markers", "video")
 
 
 def read_manifest(path) -> list[dict]:
@@ -86,8 +95,10 @@ def read_manifest(path) -> list[dict]:
         if uid in seen:
             raise InputError(f"{path}: row {n}, column utterance_id: {uid!r} already used in row {seen[uid]}")
         seen[uid] = n
-        if not row["motion"] and not row.get("markers"):
-            raise InputError(f"{path}: row {n}, column motion: empty; expected a motion file path (or a markers file)")
+        if not row["motion"] and not row.get("markers") and not row.get("video"):
+            raise InputError(
+                f"{path}: row {n}, column motion: empty; expected a motion file path (or a markers file or a video)"
+            )
         out.append(row)
     if not out:
         raise InputError(f"{path}: manifest has a header but no rows")
@@ -167,6 +178,10 @@ def import_corpus(
             with _cell(where, "markers"):
                 track = read_marker_csv(markers_path)
             markers = track.markers
+        video_path = None
+        if row.get("video"):
+            video_path = _resolve(base, row["video"])
+            _check_file(video_path, where, "video")
         if row["motion"]:
             motion_path = _resolve(base, row["motion"])
             _check_file(motion_path, where, "motion")
@@ -175,6 +190,10 @@ def import_corpus(
             warn_if_radians(angles, where=str(motion_path))
             warn_if_implausible_degrees(angles, where=str(motion_path))
             column = "motion"
+        elif markers is None:
+            motion_path, column = video_path, "video"
+            with _cell(where, column):
+                times, angles = _video_motion(video_path)
         else:
             motion_path, column = markers_path, "markers"
             with _cell(where, column):
@@ -189,6 +208,11 @@ def import_corpus(
             audio = str(audio_path)
             if prosody:
                 feats = _extract(audio_path, motion.shape[0], pitch_floor, pitch_ceiling, where)
+        elif video_path is not None and prosody:
+            with _cell(where, "video"):
+                sound = _video_audio(video_path)
+            if sound is not None:
+                feats = _extract(sound, motion.shape[0], pitch_floor, pitch_ceiling, where)
         try:
             utts.append(
                 Utterance(
@@ -211,19 +235,53 @@ MAX_DURATION_MISMATCH_S = 0.25
 """Audio and head motion may differ in duration by this much plus 5 %."""
 
 
-def _extract(audio_path: Path, n_motion: int, floor, ceiling, where: str):
-    from bayeshead.features.audio import load_audio
+VIDEO_AUDIO_RATE = 16000
+"""Sample rate (Hz) the audio track of a ``video`` is resampled to for prosody."""
+
+
+def _video_motion(video_path: Path):
+    """Times and angles (median-pose reference) from a video (imported only when a row has one)."""
+    from bayeshead.video.pose import estimate_head_pose
+
+    track = estimate_head_pose(video_path, progress=False)
+    return track.times, track.angles
+
+
+def _video_audio(video_path: Path):
+    """The video's audio track as :class:`~bayeshead.features.audio.Audio`, or None (with a warning)."""
+    import warnings
+
+    from bayeshead._errors import BayesheadWarning
+    from bayeshead.video.decode import read_audio
+
+    sound = read_audio(video_path, sample_rate=VIDEO_AUDIO_RATE)
+    if sound is None:
+        warnings.warn(
+            f"{video_path}: no audio track; the utterance gets head motion only (no prosody)",
+            BayesheadWarning,
+            stacklevel=3,
+        )
+    return sound
+
+
+def _extract(audio_path, n_motion: int, floor, ceiling, where: str):
+    """Prosody on the motion's 60 Hz grid from a WAV path or an :class:`Audio` (a video's track)."""
+    from bayeshead.features.audio import Audio, load_audio
     from bayeshead.features.derivatives import n_prosody_frames
     from bayeshead.features.prosody import extract_prosody
 
-    with _cell(where, "audio"):
-        audio = load_audio(audio_path)
+    column = "video" if isinstance(audio_path, Audio) else "audio"
+    if isinstance(audio_path, Audio):
+        audio = audio_path
+    else:
+        with _cell(where, "audio"):
+            audio = load_audio(audio_path)
     motion_s = n_motion / MOTION_RATE
     if abs(audio.duration - motion_s) > MAX_DURATION_MISMATCH_S + 0.05 * motion_s:
         raise InputError(
-            f"{where}: audio {audio_path.name} lasts {audio.duration:.3f} s but the head motion "
+            f"{where}: audio {audio.name} lasts {audio.duration:.3f} s but the head motion "
             f"{motion_s:.3f} s; expected recordings of the same utterance"
         )
-    with _cell(where, "audio"):
+    with _cell(where, column):
         pro = extract_prosody(audio, pitch_floor=floor, pitch_ceiling=ceiling, n_frames=n_prosody_frames(n_motion))
     return pro.features
