@@ -8,6 +8,9 @@ BIN    := $(VENV)/bin
 TORCH_SPEC ?= torch==2.13.0
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 PYTEST_ARGS ?=
+# make test runs the suite in this many pytest-xdist workers, whole files to a worker
+# (module fixtures are built once); 1 runs it in one process
+TEST_WORKERS ?= 2
 DEMO_OUT ?= demo_output
 DOCS_OUT ?= build/docs/html
 SPHINXOPTS ?=
@@ -42,7 +45,7 @@ $(MP_WHEELS)/.mediapipe-0.10.21: | $(BIN)/python
 	touch $@
 
 test: setup $(MP_WHEELS)/.mediapipe-0.10.21
-	BAYESHEAD_MEDIAPIPE_WHEEL=$(MP_WHEELS) $(BIN)/python -m pytest $(PYTEST_ARGS)
+	BAYESHEAD_MEDIAPIPE_WHEEL=$(MP_WHEELS) $(BIN)/python -m pytest --durations=20 $(if $(filter-out 1,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadfile) $(PYTEST_ARGS)
 
 test-fast: setup
 	$(BIN)/python -m pytest -m "not slow" $(PYTEST_ARGS)
