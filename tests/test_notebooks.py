@@ -24,7 +24,7 @@ pytest.importorskip("ipykernel")
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOKS = REPO / "notebooks"
-NAMES = ("01_corpus_analysis", "02_posterior_uncertainty", "03_sampling_takes")
+NAMES = ("01_corpus_analysis", "02_posterior_uncertainty", "03_sampling_takes", "04_video_corpus")
 SLOW = {"02_posterior_uncertainty"}
 """Notebooks needing more than ~20 s of CPU (02: model fit, emcee, 1000 takes): marked slow."""
 CORPUS_LINE = 'CORPUS = Path("../data_synthetic/corpus.nc")'
