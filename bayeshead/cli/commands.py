@@ -668,3 +668,5 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_demo)
 
     video_commands.register(sub)
+    from bayeshead.cli import render_command
+    render_command.register(sub)
