@@ -108,13 +108,19 @@ def main(argv=None) -> int:
             )
     best = max(r["fps_without_setup"] for r in rows)
     growth = rows[-1]["max_rss_bytes"] - rows[0]["max_rss_bytes"]
+    # an hour of 29.97 fps video on one core, at the longest clip's rate (set-up once per file)
+    longest = rows[-1]
+    hour_frames = 3600 * 30000 / 1001
+    hour_s = hour_frames / longest["fps_without_setup"]
+    print(f"an hour of video ({hour_frames:.0f} frames) on one core: about {hour_s / 60:.1f} min "
+          f"({hour_s / 3600:.2f} h per hour of video; plus {longest['init_s']:.1f} s of set-up per file)")
     print(f"best {best:.0f} fps without set-up (target >= {FPS_TARGET:g}: {'met' if best >= FPS_TARGET else 'missed'}); "
           f"peak RSS grows by {growth / 2**20:.0f} MiB from {lengths[0]:g} s to {lengths[-1]:g} s; "
           f"load average at the end {os.getloadavg()[0]:.1f}")
     if args.output is not None:
         from bayeshead._io import write_text
 
-        out = {"rows": rows, "fps_target": FPS_TARGET, "load_average_1_5_15": list(os.getloadavg()), "quick": args.quick}
+        out = {"rows": rows, "fps_target": FPS_TARGET, "hour_of_video_minutes": hour_s / 60, "load_average_1_5_15": list(os.getloadavg()), "quick": args.quick}
         write_text(args.output / "video_results.json", json.dumps(out, indent=2) + "\n")
     return 0
 
