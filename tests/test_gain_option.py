@@ -122,3 +122,6 @@ def test_synth_all_applies_the_gain_to_every_utterance(small, tmp_path):
         angles = read_plain_csv(f / "take_0.csv")[1]
         np.testing.assert_allclose(angles, np.broadcast_to(angles.mean(axis=0), angles.shape), atol=CSV)
         assert (f / "take_0.glb").is_file() and not (f / "take_0.bvh").exists()
+    import json
+
+    assert json.loads((out / "batch.json").read_text())["user_gains"] == [0.0, 0.0, 0.0]

@@ -356,7 +356,8 @@ def _synth_all(args, template) -> int:
                 plot_takes(takes, tmp / u.utterance_id / "takes.png", original=u.motion)
         index = [{"index": i, "utterance_id": u.utterance_id, "emotion": e} for i, (u, e) in enumerate(zip(corpus, emotions))]
         batch = {"corpus": str(args.corpus), "model_id": model.model_id_, "seed": args.seed, "mode": mode,
-                 "takes": args.takes, "calibrated": calibration is not None, "utterances": index}
+                 "takes": args.takes, "calibrated": calibration is not None,
+                 "user_gains": None if gains is None else [float(g) for g in gains], "utterances": index}
         _write_json(tmp / "batch.json", batch, force=True)
     _say(f"synthesized {args.takes} take(s) for each of {len(corpus)} utterances of {args.corpus} (mode {mode}, seed {args.seed})")
     _say(f"wrote {args.output}/<utterance>/take_0..{args.takes - 1} ({O.describe(args)}){'' if args.no_plot else ', takes.png'}, batch.json")
