@@ -136,6 +136,27 @@ def resample_rotations(times, angles, *, rate: float = MOTION_RATE, where: str =
     return unwrap_degrees(out, axis=0)
 
 
+def rotations_at(angles, times, *, rate: float = MOTION_RATE) -> Rotation:
+    """The rotations of a uniformly sampled take at arbitrary times.
+
+    Spherical-linear between the neighbouring samples (sample ``j`` at
+    ``j / rate`` s), held before the first and after the last.
+
+    Parameters
+    ----------
+    angles : ndarray, shape (T, 3)
+        (pitch, yaw, roll) in degrees, T >= 1 (checked by the caller).
+    times : array_like, shape (N,)
+        Seconds.
+    """
+    rot = euler_to_rotation(angles)
+    t = np.asarray(times, dtype=float).reshape(-1)
+    if len(rot) == 1:
+        return rot[np.zeros(t.size, dtype=int)]
+    knots = np.arange(len(rot)) / float(rate)
+    return Slerp(knots, rot)(np.clip(t, 0.0, knots[-1]))
+
+
 def rotations_to_euler_track(rot: Rotation) -> np.ndarray:
     """Euler angles (T, 3) in degrees of a rotation track, unwrapped in time."""
     return unwrap_degrees(rotation_to_euler(rot), axis=0)

@@ -47,13 +47,14 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from bayeshead._errors import InputError
 from bayeshead._io import write_text
 from bayeshead.data.bvh import BVH, parse_bvh
 from bayeshead.data.corpus import MOTION_RATE
-from bayeshead.geometry.rotations import euler_to_rotation, unwrap_degrees
+from bayeshead.data.resample import rotations_at
+from bayeshead.geometry.rotations import unwrap_degrees
 
 AXES = ("world", "joint")
 OTHERS = ("loop", "hold")
@@ -115,14 +116,7 @@ class BVHTemplate:
             raise InputError("angles: expected finite values, got NaN or infinity")
         if axes not in AXES:
             raise InputError(f"axes: expected one of {', '.join(AXES)}, got {axes!r}")
-        n = self.n_frames(a.shape[0], rate=rate)
-        take = euler_to_rotation(a)
-        if a.shape[0] == 1:
-            rot = Rotation.concatenate([take] * n)
-        else:
-            t_take = np.arange(a.shape[0]) / rate
-            t_out = np.minimum(np.arange(n) * self.frame_time, t_take[-1])
-            rot = Slerp(t_take, take)(t_out)
+        rot = rotations_at(a, np.arange(self.n_frames(a.shape[0], rate=rate)) * self.frame_time, rate=rate)
         p0, l0 = self.rest()
         local = p0.inv() * rot * p0 * l0 if axes == "world" else l0 * rot
         return unwrap_degrees(local.as_euler(self.sequence, degrees=True), axis=0)

@@ -192,16 +192,14 @@ def take_at_times(angles, times, *, rate: float = MOTION_RATE) -> np.ndarray:
         numbers; between samples the Euler angles of the slerped rotation,
         which may be wrapped differently (e.g. -170 for 190), the same pose.
     """
-    from scipy.spatial.transform import Slerp
-
-    from bayeshead.geometry.rotations import euler_to_rotation, rotation_to_euler
+    from bayeshead.data.resample import rotations_at
+    from bayeshead.geometry.rotations import rotation_to_euler
 
     a = preview._check_angles(angles, "take_at_times")
     t = np.asarray(times, dtype=float).reshape(-1)
     if a.shape[0] == 1:
         return np.repeat(a, t.size, axis=0)
-    knots = np.arange(a.shape[0]) / float(rate)
-    out = rotation_to_euler(Slerp(knots, euler_to_rotation(a))(np.clip(t, 0.0, knots[-1])))
+    out = rotation_to_euler(rotations_at(a, t, rate=rate))
     # at the samples themselves keep the given numbers (Euler round trips lose ~1e-13 degrees)
     pos = t * float(rate)
     exact = (np.abs(pos - np.rint(pos)) < 1e-9) | (pos >= a.shape[0] - 1) | (pos <= 0)
