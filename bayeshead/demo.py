@@ -57,7 +57,7 @@ def run_demo(output, *, corpus_path=None, seed: int = 0, force: bool = False) ->
         sections.append(text)
         calibration, text = _calibrate_stage(model, corpus, tmp, seed)
         sections.append(text)
-        sections.append(_evaluate_stage(model, corpus, tmp, seed))
+        sections.append(_evaluate_stage(model, corpus, tmp, seed, calibration=calibration))
         sections.append(_synth_stage(model, corpus, tmp, seed, calibration=calibration))
         sections.append(_check_stage(model, corpus, tmp, seed))
         elapsed = time.perf_counter() - t0
@@ -143,12 +143,12 @@ def _diagnostics_line(cal) -> str:
     )
 
 
-def _evaluate_stage(model, corpus, folder: Path, seed: int) -> str:
+def _evaluate_stage(model, corpus, folder: Path, seed: int, calibration=None) -> str:
     from bayeshead.evaluation.evaluate import evaluate
     from bayeshead.evaluation.plots import plot_evaluation, plot_protocol
 
-    _say("[demo] evaluate on the held-out sentences")
-    ev = evaluate(model, corpus, rng=seed)
+    _say("[demo] evaluate on the held-out sentences" + (" (calibrated, as synth uses the model)" if calibration is not None else ""))
+    ev = evaluate(model, corpus, rng=seed, calibration=calibration)
     text = ev.format()
     print(text)
     (folder / "evaluation.json").write_text(json.dumps(ev.to_json_dict(), indent=2, allow_nan=False) + "\n")
@@ -157,8 +157,10 @@ def _evaluate_stage(model, corpus, folder: Path, seed: int) -> str:
     plot_evaluation(ev, folder / "evaluation.png", synthesis=syn, original=u.motion)
     plot_protocol(ev.protocol, folder / "metrics.png")
     return (
-        f"## Evaluation (held-out sentences)\n\nThe model against the baselines on every metric of the protocol "
-        f"(`docs/method/evaluation.md`): mean ± SE over the held-out sentences.\n\n![metrics](metrics.png)\n\n"
+        "## Evaluation (held-out sentences)\n\nThe model against the baselines on every metric of the protocol "
+        "(`docs/method/evaluation.md`): mean ± SE over the held-out sentences"
+        + (", with the calibration's posterior mean alpha and gains per emotion (the takes draw them)" if calibration is not None else "")
+        + ".\n\n![metrics](metrics.png)\n\n"
         f"```\n{text}\n```\n\n![evaluation](evaluation.png)\n\nJSON: `evaluation.json`\n"
     )
 

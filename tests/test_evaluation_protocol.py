@@ -542,3 +542,48 @@ def test_cli_evaluate_protocol_options(small, tmp_path, capsys):
     with pytest.raises(SystemExit) as info:
         main([*args, "--takes", "0"])
     assert info.value.code == 2 and "--takes" in capsys.readouterr().err
+
+
+def test_other_recording_scores_average_over_every_other_recording(rng):
+    outs = _outputs(rng)
+    o = outs[0]
+    others = [x.recorded for x in outs[1:]]  # of other lengths than o's
+    draws = dict(o.draws, other_recording=others[0][None, : o.recorded.shape[0]])
+    with_all = SentenceOutputs(o.utterance_id, o.emotion, o.recorded, o.energy, draws, o.paths, o.diversity_draws,
+                               {"other_recording": others})
+    sc = score_sentence(with_all)
+    assert sc["cca"]["other_recording"] == pytest.approx(np.mean([M.canonical_correlation(o.recorded, x) for x in others]))
+    assert sc["cca"]["other_recording"] != pytest.approx(M.canonical_correlation(o.recorded, others[0]))
+    # the pooled metrics keep the partner's recording (draws)
+    metrics, _ = pooled_scores([with_all, *outs[1:]], n_bootstrap=0)
+    assert "other_recording" in metrics["fd"]
+
+
+class _FixedCalibration:
+    """A stand-in for a Calibration: the same four posterior draws of theta for every emotion."""
+
+    draws_ = np.array([[0.2, 0.5, 1.0, 2.5], [0.4, 0.5, 1.0, 1.5], [0.2, 0.5, 1.0, 2.5], [0.4, 0.5, 1.0, 1.5]])
+
+    def draws(self, emotion):
+        return self.draws_
+
+
+def test_evaluate_with_a_calibration_uses_its_posterior_mean_theta(small):
+    from bayeshead.evaluation.evaluate import evaluate
+
+    model, corpus = small
+    cal = evaluate(model, corpus, rng=3, protocol=False, calibration=_FixedCalibration())
+    plain = evaluate(model, corpus, rng=3, protocol=False, alpha=0.3)  # the draws' mean alpha, unit gains
+    gains = np.array([0.5, 1.0, 2.0])
+    for e in plain.emotions:
+        # gains about the sentence mean do not change a canonical correlation, and the noise streams are the same
+        np.testing.assert_allclose(cal.emotions[e].cca_synth, plain.emotions[e].cca_synth, rtol=1e-9)
+        np.testing.assert_allclose(cal.emotions[e].cca_walk, plain.emotions[e].cca_walk, rtol=1e-9)
+        # a range scales with its gain exactly
+        np.testing.assert_allclose(cal.emotions[e].stats_synth["range"], gains * plain.emotions[e].stats_synth["range"], rtol=1e-9)
+    d = cal.to_json_dict()
+    assert d["calibrated"] is True and not plain.to_json_dict()["calibrated"]
+    assert d["theta"]["anger"] == {"alpha": pytest.approx(0.3), "gains": pytest.approx(list(gains))}
+    with pytest.raises(InputError, match="^alpha: .*calibration"):
+        evaluate(model, corpus, alpha=0.3, calibration=_FixedCalibration())
+

@@ -380,10 +380,15 @@ def cmd_evaluate(args) -> int:
             raise InputError(f"--plot-metrics: {args.plot_metrics} is also the --plot figure; give two different files")
     model = _load_model(args.model)
     corpus = load_corpus(args.corpus)
+    calibration = None
+    if not args.uncalibrated and args.alpha is None:
+        calibration = load_model_calibration(args.model, model)
+    if calibration is not None:
+        _say("[evaluate] the model's calibration: posterior mean alpha and gains per emotion (--uncalibrated: without)")
     with _naming(args.corpus):
         ev = evaluate(
             model, corpus, alpha=args.alpha, rng=args.seed, held_out_only=not args.all, protocol=not args.no_protocol,
-            n_takes=args.takes, bas_sigma=args.bas_sigma, n_bootstrap=args.bootstrap,
+            n_takes=args.takes, bas_sigma=args.bas_sigma, n_bootstrap=args.bootstrap, calibration=calibration,
         )
     print(ev.format())
     if args.json:
@@ -620,7 +625,14 @@ def register(sub) -> None:
     p.add_argument("corpus", type=Path)
     p.add_argument("--json", type=Path, default=None, metavar="OUT", help="write the results as JSON")
     p.add_argument("--plot", type=Path, default=None, metavar="OUT.png", help="write a figure (Table II, Fig. 4, Fig. 3)")
-    p.add_argument("--alpha", type=T.nonneg_float, default=None, help="noise attenuation (default: the model's)")
+    p.add_argument(
+        "--alpha", type=T.nonneg_float, default=None,
+        help="noise attenuation for every emotion (default: the calibration's per emotion, else the model's)",
+    )
+    p.add_argument(
+        "--uncalibrated", action="store_true",
+        help="ignore the model's calibration (default: use it when present, as synth does; --alpha also disables it)",
+    )
     p.add_argument("--all", action="store_true", help="evaluate every utterance, not only those held out in fit")
     p.add_argument(
         "--plot-metrics", type=Path, default=None, metavar="OUT.png",

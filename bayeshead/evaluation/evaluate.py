@@ -10,7 +10,9 @@
     model measures how much the synthesis follows *this* sentence's speech --
     per-sentence CCA of smooth signals is strongly biased upward, and only a
     baseline with matched smoothness makes the comparison fair;
-  * *bigram walk* (``cca_walk``): a random walk on the emotion's bigram with
+  * *bigram walk* (``cca_walk``, per sentence the mean over :data:`N_WALKS`
+    walks, so that the walk's own randomness does not swamp the paired
+    comparison): a random walk on the emotion's bigram with
     geometric segment durations of the emotion's mean segment length, rendered
     through the same noise + SQUAD chain at the model's key-point spacing
     (its cluster means as the base poses: without speech there is no
@@ -37,7 +39,10 @@ JSON (:meth:`Evaluation.to_json_dict`)::
                       "motion_coefficient": {"original": [p, y, r], "synth": [...]},
                       "range": {...}, "velocity_mean": {...}, "velocity_std": {...}}},
      "kldr": {"emotions": [...], "clusters": {"0": [[...]], ...}, "mean": [[...]]},
-     "alpha": float, "seed": int, "held_out": [ids]}
+     "alpha": float, "calibrated": bool, "seed": int, "held_out": [ids]}
+
+(with a calibration also ``"theta": {e: {"alpha", "gains": [p, y, r]}}``, the
+posterior means used; ``"alpha"`` is then the model's, unused)
 
 and with the protocol, in every ``emotions.<e>``::
 
@@ -66,7 +71,7 @@ from bayeshead.evaluation.metrics import DEFAULT_BAS_SIGMA
 from bayeshead.evaluation.protocol import DEFAULT_N_BOOTSTRAP, DEFAULT_N_TAKES, ProtocolResult, run_protocol
 from bayeshead.models.composite import upsample_path
 from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
-from bayeshead.synthesis.trajectory import synthesize_trajectory
+from bayeshead.synthesis.trajectory import apply_amplitude, synthesize_trajectory
 
 
 def _json_num(x):
@@ -84,6 +89,10 @@ class EmotionEvaluation:
     stats_synth: dict
 
 
+N_WALKS = 5
+"""Bigram walks per held-out sentence (their scores are averaged per sentence)."""
+
+
 @dataclasses.dataclass(frozen=True)
 class Evaluation:
     """Evaluation results; see the module docstring for the JSON layout."""
@@ -95,6 +104,7 @@ class Evaluation:
     seed: int
     held_out: tuple
     protocol: ProtocolResult | None = None
+    theta: dict = dataclasses.field(default_factory=dict)  # emotion -> (alpha, gains) of a calibration
 
     def to_json_dict(self) -> dict:
         out = {"schema": "bayeshead.evaluation/1", "emotions": {}}
@@ -122,6 +132,11 @@ class Evaluation:
             "mean": self.kldr.mean(axis=0).tolist(),
         }
         out["alpha"] = self.alpha
+        out["calibrated"] = bool(self.theta)
+        if self.theta:
+            out["theta"] = {
+                e: {"alpha": float(a), "gains": [float(g) for g in gains]} for e, (a, gains) in self.theta.items()
+            }
         out["seed"] = self.seed
         out["held_out"] = list(self.held_out)
         if self.protocol is not None:
@@ -141,6 +156,10 @@ class Evaluation:
                 f"  {np.mean(r.cca_baseline):>11.3f} ({sd(r.cca_baseline):.3f})"
                 f"  {np.mean(r.cca_walk):>6.3f} ({sd(r.cca_walk):.3f})"
             )
+        if self.theta:
+            lines.append("calibrated: posterior mean theta per emotion, " + "; ".join(
+                f"{e} alpha {a:.2f}, gains {g[0]:.2f}/{g[1]:.2f}/{g[2]:.2f}" for e, (a, g) in self.theta.items()
+            ))
         lines.append("")
         lines.append("Motion coefficient (deg, pitch/yaw/roll): original -> synthesized")
         for e, r in self.emotions.items():
@@ -236,6 +255,7 @@ def evaluate(
     bas_sigma: float = DEFAULT_BAS_SIGMA,
     n_bootstrap: int = DEFAULT_N_BOOTSTRAP,
     synthesis_options=None,
+    calibration=None,
 ) -> Evaluation:
     """Evaluate ``model`` on the utterances of ``corpus`` it was not fitted on.
 
@@ -268,6 +288,12 @@ def evaluate(
         (the model and mismatched-prosody outputs) and
         :meth:`HeadMotionSynthesizer.sample` (the protocol's takes), e.g. a
         decoding option, to evaluate it against the same baselines.
+    calibration : Calibration, optional
+        Evaluate the calibrated synthesizer, as ``bayeshead synth`` uses it:
+        per emotion, the model, mismatched-prosody and walk outputs use the
+        posterior mean theta (alpha and the amplitude gains, applied about
+        each sentence's mean); the protocol's takes draw theta from the
+        posterior. Not with ``alpha``.
     """
     if protocol:  # bad options fail before any work
         chk.integer(n_takes, "n_takes", minimum=1)
@@ -285,7 +311,10 @@ def evaluate(
     missing = [u.utterance_id for u in test if not u.has_prosody]
     if missing:
         raise InputError(f"corpus: utterance {missing[0]} has no prosody; cannot synthesize from it")
+    if calibration is not None and alpha is not None:
+        raise InputError("alpha: the calibration sets alpha per emotion; pass alpha= or calibration=, not both")
     a = model.alpha if alpha is None else alpha
+    theta = {e: calibration_theta(calibration, e) for e in model.emotions_ if any(u.emotion == e for u in test)} if calibration is not None else {}
     extra = dict(synthesis_options or {})
     gen = as_generator(rng)
     seed = int(rng) if isinstance(rng, (int, np.integer)) else -1
@@ -297,29 +326,37 @@ def evaluate(
     outputs = []
     for j, u in enumerate(test):
         n = u.motion.shape[0]
-        syn = model.synthesize(u.prosody, u.emotion, speaker=u.speaker, alpha=a, n_frames=n, rng=streams[3 * j], **extra)
+        a_u, gains = theta.get(u.emotion, (a, None))
+        syn = _with_gains(model.synthesize(
+            u.prosody, u.emotion, speaker=u.speaker, alpha=a_u, n_frames=n, rng=streams[3 * j], **extra
+        ), gains)
         peers = by_emotion[u.emotion]
         partner = peers[(peers.index(j) + 1) % len(peers)]
         other = test[partner]
-        mism = model.synthesize(
-            _fit_length(other.prosody, u.prosody.shape[0]), u.emotion, speaker=other.speaker, alpha=a,
+        mism = _with_gains(model.synthesize(
+            _fit_length(other.prosody, u.prosody.shape[0]), u.emotion, speaker=other.speaker, alpha=a_u,
             n_frames=n, rng=streams[3 * j + 1], **extra,
-        )
-        walk60 = baseline_path(model, u.emotion, syn.clusters_60.shape[0], streams[3 * j + 2])
-        walk = synthesize_trajectory(
-            upsample_path(walk60, n), model.means_, model.covariances_, alpha=a, step=model.key_step_, rng=streams[3 * j + 2]
-        ).angles
+        ), gains)
+        walk_paths, walks = [], []
+        for _ in range(N_WALKS):  # one stream, consumed in order
+            walk60 = baseline_path(model, u.emotion, syn.clusters_60.shape[0], streams[3 * j + 2])
+            walk = synthesize_trajectory(
+                upsample_path(walk60, n), model.means_, model.covariances_, alpha=a_u, step=model.key_step_,
+                rng=streams[3 * j + 2],
+            ).angles
+            walk_paths.append(walk60)
+            walks.append(walk if gains is None else apply_amplitude(walk, gains))
         if protocol:
             outputs.append({
                 "model": syn, "mismatched_prosody": mism if partner != j else None,
-                "random_walk": (walk, walk60), "partner": partner if partner != j else -1,
+                "random_walk": (np.stack(walks), walk_paths), "partner": partner if partner != j else -1,
             })
         d = per.setdefault(u.emotion, {"orig": [], "syn": [], "cca": [], "cca_base": [], "cca_walk": []})
         d["orig"].append(u.motion)
         d["syn"].append(syn.angles)
         d["cca"].append(first_canonical_correlation(u.motion, syn.angles, where=u.utterance_id))
         d["cca_base"].append(first_canonical_correlation(u.motion, mism.angles, where=u.utterance_id))
-        d["cca_walk"].append(first_canonical_correlation(u.motion, walk, where=u.utterance_id))
+        d["cca_walk"].append(np.mean([first_canonical_correlation(u.motion, w, where=u.utterance_id) for w in walks]))
     emotions = {}
     for e in model.emotions_:
         if e not in per:
@@ -340,5 +377,20 @@ def evaluate(
         result = run_protocol(
             model, test, outputs, training=training, alpha=a, n_takes=n_takes, bas_sigma=bas_sigma,
             n_bootstrap=n_bootstrap, synthesis_options=extra, rng=spawn(gen, 1)[0],
+            calibration=calibration, theta=theta,
         )
-    return Evaluation(emotions, labels, mats, float(a), seed, tuple(u.utterance_id for u in test), result)
+    return Evaluation(emotions, labels, mats, float(a), seed, tuple(u.utterance_id for u in test), result, theta)
+
+
+def calibration_theta(calibration, emotion) -> tuple[float, np.ndarray]:
+    """The posterior mean theta of an emotion: (alpha, gains (3,))."""
+    draws = np.asarray(calibration.draws(emotion), dtype=float)
+    mean = draws.mean(axis=0)
+    return float(mean[0]), mean[1:4]
+
+
+def _with_gains(syn, gains):
+    """A Synthesis with its angles scaled about the sentence mean by ``gains`` (None: unchanged)."""
+    if gains is None:
+        return syn
+    return dataclasses.replace(syn, angles=apply_amplitude(syn.angles, gains))

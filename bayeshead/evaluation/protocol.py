@@ -21,14 +21,18 @@ Systems (:data:`SYSTEMS`)
     emotion (cut or tiled to length; ``cca_baseline``).
 ``random_walk``
     Cluster paths from the emotion's bigram alone, through the same noise and
-    SQUAD stage (``cca_walk``).
+    SQUAD stage (``cca_walk``); several walks per sentence (``N_WALKS`` of
+    :mod:`~bayeshead.evaluation.evaluate`), scored like the takes.
 ``still``
     The emotion's mean training pose at every frame (:class:`StillHead`);
     with no training utterance in the corpus, the codebook means weighted by
     the emotion's training frames.
 ``other_recording``
-    The recorded motion of the same other sentence that gives the mismatched
-    prosody: natural motion, not in sync with this speech.
+    Natural motion, not in sync with this speech: the recordings of the
+    other held-out sentences of the emotion. The per-sentence scores average
+    over all of them (one partner alone makes the paired SE large); the
+    pooled metrics and the segment rate use the recording of the sentence
+    that gives the mismatched prosody.
 ``ridge``
     :class:`RidgeReference`, one per emotion, fitted on that emotion's
     training utterances (absent when the corpus holds none).
@@ -132,6 +136,7 @@ def score_sentence(
     speech = M.speech_beats(out.energy, rate=PROSODY_RATE)
     scores: dict[str, dict[str, float]] = {m: {} for m in SENTENCE_METRICS}
     for s, draws in out.draws.items():
+        draws = out.sentence_draws.get(s, draws)
         if s in APPLIES["cca"]:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", AnalysisWarning)  # an undefined correlation is NaN, left out
@@ -470,6 +475,8 @@ def run_protocol(
     ridge_window: float = 0.25,
     synthesis_options=None,
     rng=None,
+    calibration=None,
+    theta=None,
 ) -> ProtocolResult:
     """Score every system on the held-out sentences (called by :func:`bayeshead.evaluation.evaluate.evaluate`).
 
@@ -502,6 +509,11 @@ def run_protocol(
         the takes (e.g. a decoding option of the synthesizer).
     rng : Generator, int or None
         Seed of the takes and of the bootstrap (one child stream per sentence).
+    calibration : Calibration, optional
+        The takes draw theta (alpha, gains) from it, one draw per take.
+    theta : mapping, optional
+        emotion -> (alpha, gains): the fixed theta of the MAP takes (the
+        ``model`` diversity), as the ``model`` outputs were made with.
     """
     k = chk.integer(n_takes, "n_takes", minimum=1)
     sigma = chk.positive_number(bas_sigma, "bas_sigma")
@@ -521,20 +533,25 @@ def run_protocol(
     for j, (u, o) in enumerate(zip(held_out, outputs)):
         n = u.motion.shape[0]
         n60 = u.prosody.shape[0]
-        common = {"speaker": u.speaker, "n_frames": n, "alpha": a, **extra}
-        takes = model.sample(u.prosody, u.emotion, k, rng=streams[2 * j], mode="posterior", **common)
-        map_takes = model.sample(u.prosody, u.emotion, k, rng=streams[2 * j + 1], mode="map", **common)
+        common = {"speaker": u.speaker, "n_frames": n, **extra}
+        fixed_a, fixed_gains = (theta or {}).get(u.emotion, (a, None))
+        drawn = {"calibration": calibration} if calibration is not None else {"alpha": a}
+        takes = model.sample(u.prosody, u.emotion, k, rng=streams[2 * j], mode="posterior", **common, **drawn)
+        map_takes = model.sample(
+            u.prosody, u.emotion, k, rng=streams[2 * j + 1], mode="map", alpha=fixed_a, gains=fixed_gains, **common
+        )
         walk_angles, walk_path = o["random_walk"]
+        walk_angles = np.asarray(walk_angles)
         draws = {
             "model": o["model"].angles[None],
             "takes": takes.angles,
-            "random_walk": np.asarray(walk_angles)[None],
+            "random_walk": walk_angles if walk_angles.ndim == 3 else walk_angles[None],  # (n_walks, T, 3)
             "recorded": u.motion[None],
         }
         paths = {
             "model": [o["model"].clusters_60],
             "takes": list(takes.clusters_60),
-            "random_walk": [np.asarray(walk_path)],
+            "random_walk": [np.asarray(p) for p in walk_path] if isinstance(walk_path, (list, tuple)) else [np.asarray(walk_path)],
             "recorded": [codebook_path(model, u.motion, n60)],
         }
         p = int(o.get("partner", -1))
@@ -549,10 +566,12 @@ def run_protocol(
         if u.emotion in ridge:
             z = model.normalize_prosody(u.prosody, speaker=u.speaker)
             draws["ridge"] = ridge[u.emotion].predict(z, n_frames=n)[None]
+        others = [v for v in held_out if v.emotion == u.emotion and v is not u]
         out = SentenceOutputs(
             u.utterance_id, u.emotion, u.motion, u.prosody[:, _ENERGY],
             {s: draws[s] for s in SYSTEMS if s in draws}, {s: paths[s] for s in SYSTEMS if s in paths},
             {"model": map_takes.angles, "takes": takes.angles} if k > 1 else {},
+            {"other_recording": [v.motion for v in others]} if "other_recording" in draws else {},
         )
         per_emotion.setdefault(u.emotion, []).append(out)
     emotions = {}
@@ -589,6 +608,7 @@ def run_protocol(
         "units": dict(UNITS),
         "n_takes": k,
         "alpha": float(a),
+        "calibrated": calibration is not None,
         "bas_sigma_s": sigma,
         "speed_smoothing_s": M.DEFAULT_SPEED_SMOOTHING,
         "onsets": {

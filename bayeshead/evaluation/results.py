@@ -109,6 +109,10 @@ class SentenceOutputs:
     diversity_draws : dict[str, ndarray (k, T, 3)]
         Several outputs of a system for its ``diversity`` (``model``: MAP path,
         fresh noise; ``takes``: the takes).
+    sentence_draws : dict[str, list of ndarray (T_i, 3)]
+        Where a system's per-sentence scores average over other outputs than
+        ``draws`` (``other_recording``: every other held-out recording of the
+        emotion, of any length; the pooled metrics keep ``draws``).
     """
 
     utterance_id: str
@@ -118,6 +122,7 @@ class SentenceOutputs:
     draws: dict
     paths: dict
     diversity_draws: dict
+    sentence_draws: dict = dataclasses.field(default_factory=dict)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
