@@ -53,6 +53,7 @@ test-fast: setup
 bench: setup
 	$(BIN)/python benchmarks/run.py
 	$(BIN)/python benchmarks/bench_video.py --output benchmarks
+	$(BIN)/python benchmarks/bench_live.py --output benchmarks
 
 # The source directory is the repository root (docs/conf.py says why); warnings are errors.
 docs: setup

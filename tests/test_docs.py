@@ -20,7 +20,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 DOCS = REPO / "docs"
-SUBPACKAGES = ("data", "features", "analysis", "models", "synthesis", "bayes", "evaluation", "synthetic", "geometry", "video")
+SUBPACKAGES = ("data", "features", "analysis", "models", "synthesis", "bayes", "evaluation", "synthetic", "geometry", "video", "live")
 """Subpackages whose public modules the API reference must cover (docs/api/<name>.rst).
 The command line (bayeshead.cli) and the demo are documented in the README page instead."""
 

@@ -681,5 +681,6 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_demo)
 
     video_commands.register(sub)
-    from bayeshead.cli import render_command
+    from bayeshead.cli import live_command, render_command
     render_command.register(sub)
+    live_command.register(sub)

@@ -1,0 +1,122 @@
+"""Incremental trajectory for the live stream: colored noise, key-points, SQUAD (DESIGN §11).
+
+The offline stage (:func:`bayeshead.synthesis.trajectory.synthesize_pose_trajectory`)
+on a stream: ``Z_k = Y_k + alpha L_{c_k} E_k`` at every key frame ``k``
+(``key_step`` apart), one standard normal triple ``E`` per 120 Hz frame drawn
+in frame order from the stream's generator (so a stream and
+``synthesize(..., rng=seed)`` see the same ``E``), and SQUAD between the
+key-points. The interval ``[k_i, k_{i+1})`` needs ``q_{i-1} .. q_{i+2}``
+(the control points ``a_i, b_i``), so it is output once key ``i + 2`` is
+known: up to ``2 key_step`` frames of lookahead. Each interval is
+computed by the offline :func:`~bayeshead.synthesis.squad._squad_euler` on
+the four keys around it, which evaluates the same formula as the whole-
+sentence call (equal to rounding; tested). At the end of the utterance the
+last frame is a key-point, as :func:`~bayeshead.synthesis.squad.key_frames`
+makes it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from bayeshead.synthesis.squad import _squad_euler
+from bayeshead.synthesis.trajectory import _check_covariances, _color
+
+
+class LiveTrajectory:
+    """120 Hz angles from a stream of 60 Hz base poses.
+
+    Parameters
+    ----------
+    covariances : ndarray (K, 3, 3)
+    step : int
+        Key-point spacing in 120 Hz frames.
+    rng : Generator
+        Source of the standard normals (one triple per 120 Hz frame).
+    """
+
+    def __init__(self, covariances, step: int, rng):
+        self.chol = _check_covariances(covariances)
+        self.step = int(step)
+        self.rng = rng
+        self.n_known = 0  # 120 Hz frames whose base pose is known
+        self.keys: list[tuple[int, np.ndarray]] = []  # (frame, Z) of keys not yet released
+        self.next_interval = 0  # first key frame of the next interval to output (frames before it are out)
+
+    def add(self, pose: np.ndarray, cluster: int, alpha: float) -> None:
+        """The base pose of the next 60 Hz frame: 120 Hz frames ``2 t`` and ``2 t + 1``."""
+        e = self.rng.standard_normal((2, 3))
+        for j in range(2):
+            f = self.n_known + j
+            if f % self.step == 0:
+                self._add_key(f, pose, cluster, alpha, e[j])
+        self._last = (pose, cluster, alpha, e)
+        self.n_known += 2
+
+    def _add_key(self, f, pose, cluster, alpha, e) -> None:
+        z = pose + alpha * _color(self.chol, np.array([cluster]), e[None])[0]
+        self.keys.append((f, z))
+
+    def emit(self) -> tuple[np.ndarray, np.ndarray]:
+        """Frames whose SQUAD inputs are all known: (frames (n,), angles (n, 3))."""
+        frames, angles = [], []
+        while True:
+            i = self._index(self.next_interval)
+            if i is None or i + 2 >= len(self.keys):
+                break
+            fr, an = self._interval(i, last=False)
+            frames.append(fr)
+            angles.append(an)
+            self._release(i)
+        return self._cat(frames, angles)
+
+    def finish(self, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
+        """End of the utterance at ``n_frames`` 120 Hz frames: the rest, the last frame a key."""
+        self.keys = [k for k in self.keys if k[0] < n_frames]
+        last = n_frames - 1
+        if not self.keys or self.keys[-1][0] != last:
+            pose, cluster, alpha, e = self._last
+            j = last - (self.n_known - 2)
+            self._add_key(last, pose, cluster, alpha, e[j])
+        frames, angles = [], []
+        i = self._index(self.next_interval)
+        while i is not None and i + 1 < len(self.keys):
+            fr, an = self._interval(i, last=i + 2 == len(self.keys))
+            frames.append(fr)
+            angles.append(an)
+            self._release(i)
+            i = 1
+        if not frames and self.next_interval == last:  # only the last key is left
+            z = self.keys[-1][1]
+            frames.append(np.array([last]))
+            angles.append(_squad_euler(z[None], np.array([0]), 1, time_weighted=True))
+        self.keys = []
+        return self._cat(frames, angles)
+
+    # ------------------------------------------------------------ helpers
+    def _index(self, frame):
+        for i, (f, _) in enumerate(self.keys):
+            if f == frame:
+                return i
+        return None
+
+    def _interval(self, i: int, *, last: bool):
+        lo = max(i - 1, 0)
+        hi = min(i + 2, len(self.keys) - 1)
+        kf = np.array([self.keys[j][0] for j in range(lo, hi + 1)])
+        z = np.stack([self.keys[j][1] for j in range(lo, hi + 1)])
+        x = _squad_euler(z, kf - kf[0], int(kf[-1] - kf[0] + 1), time_weighted=True)
+        f0, f1 = self.keys[i][0], self.keys[i + 1][0]
+        if last:  # the final interval includes the last frame
+            f1 += 1
+        return np.arange(f0, f1), x[f0 - kf[0] : f1 - kf[0]]
+
+    def _release(self, i: int) -> None:
+        self.next_interval = self.keys[i + 1][0]
+        # keep key i (it is q_{i-1} of the next interval) and everything after
+        del self.keys[: i]
+
+    @staticmethod
+    def _cat(frames, angles):
+        if not frames:
+            return np.empty(0, dtype=np.int64), np.empty((0, 3))
+        return np.concatenate(frames).astype(np.int64), np.concatenate(angles)

@@ -1,0 +1,207 @@
+"""Delay, agreement with the offline synthesis, and cost of the live stream (bayeshead.live).
+
+usage::
+
+    python benchmarks/bench_live.py                        # all measurements (~6 min on one core)
+    python benchmarks/bench_live.py --quick                # fewer sentences, 3 min of audio for memory
+    python benchmarks/bench_live.py --model DIR --output benchmarks
+
+Without ``--model`` the default synthesizer is fitted on the training split of
+the shipped corpus (seed 0, about 40 s) and saved in a temporary folder.
+
+Quality: held-out sentences of the shipped synthetic corpus rendered as speech
+(:func:`bayeshead.synthetic.audio.write_corpus_wavs`) plus the shipped CREMA-D
+clips, alpha = 0 on both sides; first canonical correlation of the live output
+with the offline ``model.synthesize_wav`` output per sentence (median), and the
+relative deviation of the Table I statistics (per-sentence means), for
+lookaheads 0, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0 s. Delay: the declared
+``stream.delay`` and the largest measured lag (audio pushed so far minus the
+time of a pose output) over 10 ms blocks. Cost: the compute time of every
+10 ms block (160 samples at 16 kHz) on one core, median and p99; memory: peak
+RSS of a child process streaming 30 minutes (``--quick``: 3) of audio.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parent
+LOOKAHEADS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0)
+
+
+def _pin():
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+
+
+def _wavs(n_synth: int, folder: Path) -> list[tuple[Path, str]]:
+    from bayeshead.demo import load_demo_corpus
+    from bayeshead.synthetic.audio import write_corpus_wavs
+
+    corpus = load_demo_corpus()[0]
+    _, test = corpus.split(test_fraction=0.25, rng=0)
+    sub = test.select(ids=[u.utterance_id for u in list(test)[:n_synth]])
+    out = write_corpus_wavs(sub, folder, rng=0, force=True)
+    items = [(Path(u.audio), u.emotion) for u in list(out)[:n_synth]]
+    emo = {"ANG": "anger", "HAP": "happiness", "NEU": "neutral", "SAD": "sadness"}
+    for wav in sorted((REPO / "tests" / "data" / "crema_d" / "speech").glob("*.wav")):
+        e = emo.get(wav.stem.split("_")[2])
+        if e:
+            items.append((wav, e))
+    return items
+
+
+def _live(model, wav, emotion, lookahead):
+    from bayeshead.features.audio import load_audio
+    from bayeshead.live import HeadMotionStream, Poses
+
+    a = load_audio(wav)
+    s = HeadMotionStream(model, emotion, sample_rate=a.sample_rate, lookahead=lookahead, alpha=0.0, rng=0)
+    hop = a.sample_rate // 100
+    parts = [s.push(a.samples[i : i + hop]) for i in range(0, a.n_samples, hop)]
+    parts.append(s.flush())
+    return Poses.concatenate(parts).angles
+
+
+def quality(model, items) -> dict:
+    from bayeshead.analysis.cca import first_canonical_correlation
+    from bayeshead.analysis.statistics import per_sentence_statistics
+
+    offline = [model.synthesize_wav(w, e, alpha=0.0, rng=0).angles for w, e in items]
+    ref = {k: np.nanmean(v) for k, v in per_sentence_statistics(offline).items() if k != "n_frames"}
+    rows = []
+    for la in LOOKAHEADS:
+        live = [_live(model, w, e, la) for w, e in items]
+        cca = [first_canonical_correlation(a, b) for a, b in zip(live, offline)]
+        st = {k: np.nanmean(v) for k, v in per_sentence_statistics(live).items() if k != "n_frames"}
+        dev = {k: float((st[k] - ref[k]) / ref[k]) for k in ref}
+        rows.append({"lookahead_s": la, "cca_median": float(np.median(cca)), "cca_min": float(np.min(cca)),
+                     "table1_rel_dev": dev, "table1_max_abs_dev": float(max(abs(v) for v in dev.values()))})
+        print(f"  lookahead {la:4.2f} s  CCA median {rows[-1]['cca_median']:.3f}  min {rows[-1]['cca_min']:.3f}  "
+              f"Table I max |dev| {100 * rows[-1]['table1_max_abs_dev']:.1f} %", flush=True)
+    return {"n_sentences": len(items), "rows": rows}
+
+
+def cost(model, seconds: float) -> dict:
+    from bayeshead.features.audio import load_audio
+    from bayeshead.live import HeadMotionStream
+
+    a = load_audio(REPO / "tests" / "data" / "crema_d" / "speech" / "1002_DFA_NEU_XX.wav")
+    x = np.tile(a.samples, int(np.ceil(seconds / a.duration)))[: int(seconds * a.sample_rate)]
+    s = HeadMotionStream(model, "neutral", sample_rate=a.sample_rate, rng=0)
+    s.push(x[:1600])  # warm up (numba, Praat)
+    times, lag = [], 0.0
+    for i in range(1600, x.size, 160):
+        t0 = time.perf_counter()
+        p = s.push(x[i : i + 160])
+        times.append(time.perf_counter() - t0)
+        if len(p):
+            lag = max(lag, float((min(i + 160, x.size) / a.sample_rate - p.times).max()))
+    s.flush()
+    ms = np.array(times) * 1e3
+    return {"blocks": int(ms.size), "median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)),
+            "max_ms": float(ms.max()), "delay_s": s.delay, "measured_max_lag_s": lag, "lookahead_s": s.lookahead,
+            "streams_per_core": float(10.0 / np.mean(ms))}
+
+
+def _memory_child(model_dir: str, seconds: float) -> None:
+    _pin()
+    from bayeshead.features.audio import load_audio
+    from bayeshead.live import HeadMotionStream
+    from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
+
+    model = HeadMotionSynthesizer.load(model_dir)
+    a = load_audio(REPO / "tests" / "data" / "crema_d" / "speech" / "1002_DFA_NEU_XX.wav")
+    s = HeadMotionStream(model, "neutral", sample_rate=a.sample_rate, rng=0)
+    n, block, pos, frames = int(seconds * a.sample_rate), 1600, 0, 0
+    rss_early = None
+    while pos < n:
+        i = pos % a.n_samples
+        chunk = a.samples[i : i + block]
+        frames += len(s.push(chunk))
+        pos += chunk.size
+        if rss_early is None and pos > 60 * a.sample_rate:
+            rss_early = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    frames += len(s.flush())
+    print(json.dumps({"seconds": seconds, "frames": frames, "rss_after_60s_bytes": rss_early,
+                      "max_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
+
+
+def figure(q: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    la = [r["lookahead_s"] for r in q["rows"]]
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.plot(la, [r["cca_median"] for r in q["rows"]], "o-", label="median")
+    ax.plot(la, [r["cca_min"] for r in q["rows"]], "s--", label="min")
+    ax.axhline(0.9, color="grey", lw=0.8)
+    ax.set_xlabel("lookahead (s)")
+    ax.set_ylabel("1st canonical correlation\nlive vs offline (alpha = 0)")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="benchmarks/bench_live.py", description=__doc__.split("\n\n")[0])
+    p.add_argument("--model", default=None, help="a model folder (bayeshead fit); default: fit the default model")
+    p.add_argument("--quick", action="store_true")
+    p.add_argument("--output", type=Path, default=HERE, help="folder of live_results.json and live_quality.png (default benchmarks/)")
+    p.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.child:
+        _memory_child(args.child[0], float(args.child[1]))
+        return 0
+    _pin()
+    from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
+
+    keep = tempfile.TemporaryDirectory()
+    if args.model is None:
+        from bayeshead.demo import load_demo_corpus
+
+        train, _ = load_demo_corpus()[0].split(test_fraction=0.25, rng=0)
+        print(f"fitting the default model on {len(train)} training utterances of the shipped corpus", flush=True)
+        args.model = str(Path(keep.name) / "model")
+        HeadMotionSynthesizer(rng=0).fit(train).save(args.model)
+    model = HeadMotionSynthesizer.load(args.model)
+    out = {"model": args.model}
+    with tempfile.TemporaryDirectory() as tmp:
+        items = _wavs(4 if args.quick else 12, Path(tmp))
+        print(f"quality on {len(items)} sentences")
+        out["quality"] = quality(model, items)
+    out["cost"] = cost(model, 20.0 if args.quick else 120.0)
+    c = out["cost"]
+    print(f"cost per 10 ms block: median {c['median_ms']:.3f} ms  p99 {c['p99_ms']:.3f} ms  max {c['max_ms']:.2f} ms "
+          f"(about {c['streams_per_core']:.0f} streams per core; target p99 <= 2 ms, >= 50 streams)")
+    print(f"delay: declared {c['delay_s'] * 1e3:.1f} ms, measured max lag {c['measured_max_lag_s'] * 1e3:.1f} ms "
+          f"(lookahead {c['lookahead_s']:.3f} s; target <= 250 ms)")
+    secs = 180.0 if args.quick else 1800.0
+    res = subprocess.run([sys.executable, __file__, "--model", args.model, "--child", args.model, str(secs)],
+                         capture_output=True, text=True, check=True)
+    out["memory"] = json.loads(res.stdout.strip().splitlines()[-1])
+    m = out["memory"]
+    print(f"memory: {secs / 60:.0f} min of audio, {m['frames']} frames, peak RSS {m['max_rss_bytes'] / 2**20:.0f} MB "
+          f"(after 60 s: {m['rss_after_60s_bytes'] / 2**20:.0f} MB)")
+    args.output.mkdir(parents=True, exist_ok=True)
+    (args.output / "live_results.json").write_text(json.dumps(out, indent=2))
+    figure(out["quality"], args.output / "live_quality.png")
+    print(f"wrote {args.output / 'live_results.json'} and live_quality.png")
+    keep.cleanup()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,270 @@
+"""The live stream (bayeshead.live): block-size invariance, agreement with the offline pieces, bad input."""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from bayeshead._errors import BayesheadWarning, InputError
+from bayeshead.data.corpus import MOTION_RATE, PROSODY_RATE
+from bayeshead.features.audio import load_audio
+from bayeshead.features.derivatives import prosody_features
+from bayeshead.features.prosody import rms_energy_db
+from bayeshead.live import HeadMotionStream, Poses
+from bayeshead.live._decoder import FixedLagDecoder
+from bayeshead.live._trajectory import LiveTrajectory
+from bayeshead.models.composite import upsample_path
+from bayeshead.synthesis.trajectory import synthesize_pose_trajectory
+
+
+@pytest.fixture(scope="module")
+def small_models():
+    """Small regression and paper models (4 clusters, 40 training sentences): fitted in a few seconds."""
+    from bayeshead.demo import load_demo_corpus
+    from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
+
+    corpus = load_demo_corpus()[0]
+    train, _ = corpus.split(test_fraction=0.25, rng=0)
+    sub = train.select(ids=[u.utterance_id for u in list(train)[:40]])
+    kw = dict(n_clusters=4, max_iter=10, min_cluster_frames=20, rng=0)
+    return {"regression": HeadMotionSynthesizer(**kw).fit(sub), "paper": HeadMotionSynthesizer(method="paper", **kw).fit(sub)}
+
+
+@pytest.fixture(scope="module")
+def clip(crema_d):
+    return load_audio(crema_d / "speech" / "1002_DFA_NEU_XX.wav")
+
+
+def _emotion(model):
+    return model.emotions_[0]
+
+
+def _run(model, x, sizes=None, **kw):
+    s = HeadMotionStream(model, _emotion(model), sample_rate=16000, **kw)
+    parts, i, k = [], 0, 0
+    while i < x.size:
+        n = x.size if sizes is None else int(sizes[k % len(sizes)])
+        parts.append(s.push(x[i : i + n]))
+        i, k = i + n, k + 1
+    parts.append(s.flush())
+    return s, Poses.concatenate(parts)
+
+
+@pytest.mark.parametrize("mode", ["map", "posterior"])
+@pytest.mark.parametrize("method", ["regression", "paper"])
+def test_block_size_invariance(small_models, clip, mode, method):
+    model = small_models[method]
+    x = clip.samples[:16000]
+    _, whole = _run(model, x, mode=mode, rng=7, alpha=0.5)
+    sizes = np.random.default_rng(3).integers(0, 700, size=200)
+    sizes[::7] = 1
+    sizes[::11] = 0
+    _, cut = _run(model, x, sizes=sizes, mode=mode, rng=7, alpha=0.5)
+    assert len(whole) == int(round(1.0 * MOTION_RATE))
+    assert np.array_equal(whole.times, cut.times)
+    assert np.array_equal(whole.angles, cut.angles)
+    assert np.array_equal(whole.clusters, cut.clusters)
+    _, other = _run(model, x, mode=mode, rng=8, alpha=0.5)  # the seed matters: the test can fail
+    assert not np.array_equal(whole.angles, other.angles)
+
+
+def test_frames_are_consecutive_and_sample_counted(small_models, clip):
+    s, p = _run(small_models["regression"], clip.samples, sizes=[160], rng=0)
+    n = int(round(clip.duration * MOTION_RATE))
+    assert np.array_equal(p.frames, np.arange(n)) and s.frames_out == n
+    assert np.allclose(p.times, np.arange(n) / MOTION_RATE)
+
+
+def test_prosody_matches_offline_where_exact(small_models, clip):
+    """Energy is the offline window exactly; the derivatives are prosody_features of the stream's contours."""
+    model = small_models["regression"]
+    s = HeadMotionStream(model, _emotion(model), rng=0)
+    s.prosody.log = []
+    for i in range(0, clip.n_samples, 333):
+        s.push(clip.samples[i : i + 333])
+    s.flush()
+    feats = np.concatenate(s.prosody.log)
+    n = int(round(clip.duration * MOTION_RATE))
+    assert feats.shape == (-(-n // 2), 6)
+    energy = rms_energy_db(clip.samples, clip.sample_rate, np.arange(feats.shape[0]) / PROSODY_RATE)
+    np.testing.assert_allclose(feats[:, 1], energy, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(feats, prosody_features(feats[:, 0], feats[:, 1]), rtol=0, atol=1e-9)
+
+
+def test_f0_close_to_offline_in_voiced_speech(small_models, clip):
+    from bayeshead.features.prosody import extract_prosody
+
+    model = small_models["regression"]
+    s = HeadMotionStream(model, _emotion(model), rng=0, pitch_floor=75, pitch_ceiling=500)
+    s.prosody.log = []
+    s.push(clip.samples)
+    s.flush()
+    f0 = np.concatenate(s.prosody.log)[:, 0]
+    off = extract_prosody(clip, pitch_floor=75, pitch_ceiling=500, n_frames=f0.size)
+    err = np.abs(f0 - off.f0)[off.voiced]
+    # frame-grid offsets between the windows and the whole file: ~1 Hz typical (see _prosody.PRAAT_MARGIN_S)
+    assert np.median(err) < 3.0
+
+
+@pytest.mark.parametrize("mode", ["map"])
+def test_decoder_with_full_lag_equals_offline(small_models, clip, mode):
+    """With a lag covering the utterance, fixed-lag gamma and path are forward-backward's and Viterbi's."""
+    from bayeshead.features.prosody import extract_prosody
+
+    model = small_models["regression"]
+    e = _emotion(model)
+    z = model.normalize_prosody(extract_prosody(clip, sex="female").features)[:90]
+    em = model.hmms_.emission_log_likelihood(z, e)
+    dec = FixedLagDecoder(model, e, lag=z.shape[0], mode=mode, rng=np.random.default_rng(0), start=0)
+    for row in em:
+        dec.feed(row)
+    w = model.pose_regression_.half_width
+    gam, path, poses = [], [], []
+    while dec.ready(True):
+        pose, c, g = dec.step(lambda t, hi: z[np.clip(np.arange(t - w, t + w + 1), 0, hi)])
+        gam.append(g), path.append(c), poses.append(pose)
+    comp = model.composite(e)
+    np.testing.assert_allclose(np.array(gam), comp.forward_backward(em).cluster_posteriors, atol=1e-9)
+    assert np.array_equal(path, comp.viterbi(em).clusters)
+    base = model._base(z, e, 2 * z.shape[0])
+    np.testing.assert_allclose(np.array(poses), base.poses[::2], atol=1e-9)
+
+
+def test_decoder_lag_matters(small_models, clip):
+    from bayeshead.features.prosody import extract_prosody
+
+    model = small_models["regression"]
+    e = _emotion(model)
+    z = model.normalize_prosody(extract_prosody(clip, sex="female").features)
+    em = model.hmms_.emission_log_likelihood(z, e)
+    out = {}
+    for lag in (0, 200):
+        dec = FixedLagDecoder(model, e, lag=lag, mode="map", rng=None, start=0)
+        rows = []
+        for j, row in enumerate(em):
+            dec.feed(row)
+            while dec.ready(j == len(em) - 1):
+                rows.append(dec.step(lambda t, hi: z[np.clip(np.arange(t - 15, t + 16), 0, hi)])[2])
+        out[lag] = np.array(rows)
+    assert np.abs(out[0] - out[200]).max() > 1e-3  # filtering is not smoothing
+
+
+def test_trajectory_equals_offline_given_the_base_path(small_models):
+    model = small_models["regression"]
+    rng = np.random.default_rng(5)
+    t60 = 77
+    y60 = np.cumsum(rng.normal(size=(t60, 3)), axis=0)
+    c60 = rng.integers(0, model.n_clusters, size=t60)
+    for n120 in (2 * t60, 2 * t60 - 1):
+        lt = LiveTrajectory(model.covariances_, model.key_step_, np.random.default_rng(11))
+        frames, angles = [], []
+        for t in range(t60):
+            lt.add(y60[t], int(c60[t]), 0.5)
+            f, a = lt.emit()
+            frames.append(f), angles.append(a)
+        f, a = lt.finish(n120)
+        frames.append(f), angles.append(a)
+        frames, angles = np.concatenate(frames), np.concatenate(angles)
+        off = synthesize_pose_trajectory(
+            np.repeat(y60, 2, axis=0)[:n120], upsample_path(c60, n120), model.covariances_, alpha=0.5,
+            step=model.key_step_, rng=np.random.default_rng(11),
+        )
+        assert np.array_equal(frames, np.arange(n120))
+        np.testing.assert_allclose(angles, off.angles, rtol=0, atol=1e-9)
+
+
+def test_emotion_change_has_no_jump(small_models, clip):
+    model = small_models["regression"]
+    e0, e1 = model.emotions_[0], model.emotions_[-1]
+    s = HeadMotionStream(model, e0, alpha=0.0, rng=0)
+    half = clip.n_samples // 2
+    p = [s.push(clip.samples[:half])]
+    s.set_emotion(e1, transition=0.5)
+    assert s.emotion == e1
+    p += [s.push(clip.samples[half:]), s.flush()]
+    a = Poses.concatenate(p).angles
+    step = np.abs(np.diff(a, axis=0)).max()
+    # the same audio with the other emotion from the start, and a hard switch, for scale
+    _, ref = _run(model, clip.samples, alpha=0.0, rng=0)
+    s2 = HeadMotionStream(model, e0, alpha=0.0, rng=0)
+    q = [s2.push(clip.samples[:half])]
+    s2.set_emotion(e1, transition=0.0)
+    q += [s2.push(clip.samples[half:]), s2.flush()]
+    hard = np.abs(np.diff(Poses.concatenate(q).angles, axis=0)).max()
+    assert step <= max(1.5 * np.abs(np.diff(ref.angles, axis=0)).max(), 0.5 * hard) + 1e-9
+
+
+def test_delay_bounds_when_poses_come_out(small_models, clip):
+    model = small_models["regression"]
+    s = HeadMotionStream(model, _emotion(model), rng=0, lookahead=0.1)
+    lags = []
+    for i in range(0, clip.n_samples, 40):
+        p = s.push(clip.samples[i : i + 40])
+        pos = min(i + 40, clip.n_samples) / clip.sample_rate
+        lags.extend((pos - p.times).tolist())
+    lags = np.array(lags)
+    assert s.delay == pytest.approx(0.01 + 0.04 + 2 / 60 + 6 / 60 + 20 / 120)
+    assert lags.max() <= s.delay + 1e-9
+    assert lags.max() >= s.delay - 0.01 - 1 / 60  # the bound is reached (to one hop and one frame)
+
+
+def test_default_delay_meets_target(small_models):
+    s = HeadMotionStream(small_models["regression"], _emotion(small_models["regression"]))
+    assert s.delay <= 0.25 and s.lookahead == 0.0
+
+
+def test_gains_scale_about_a_centre(small_models, clip):
+    model = small_models["regression"]
+    _, a = _run(model, clip.samples, alpha=0.0, rng=0)
+    _, b = _run(model, clip.samples, alpha=0.0, rng=0, gains=(2.0, 1.0, 1.0))
+    np.testing.assert_allclose(a.angles[:, 1:], b.angles[:, 1:], rtol=0, atol=1e-12)  # gain 1: unchanged
+    assert np.std(b.angles[:, 0]) > 1.5 * np.std(a.angles[:, 0])
+
+
+def test_flush_semantics(small_models, clip):
+    model = small_models["regression"]
+    s = HeadMotionStream(model, _emotion(model), rng=0)
+    assert len(s.push(np.zeros(0))) == 0
+    s.push(clip.samples[:8000])
+    s.flush()
+    with pytest.raises(InputError, match="flush"):
+        s.push(clip.samples[:10])
+    s.reset()
+    p = Poses.concatenate([s.push(clip.samples[:8000]), s.flush()])
+    assert p.frames[0] == 0 and len(p) == 60
+    assert len(HeadMotionStream(model, _emotion(model)).flush()) == 0
+
+
+def test_int16_input(small_models, clip):
+    model = small_models["regression"]
+    x16 = np.round(clip.samples[:8000] * 32767).astype(np.int16)
+    _, a = _run(model, x16, rng=0)
+    _, b = _run(model, x16.astype(np.float64) / 32768.0, rng=0)
+    assert np.array_equal(a.angles, b.angles)
+
+
+def test_bad_inputs(small_models):
+    model = small_models["regression"]
+    e = _emotion(model)
+    s = HeadMotionStream(model, e)
+    for bad in (np.zeros((10, 2)), np.array(["a"]), np.array([0.1, np.nan]), np.array([np.inf]), np.zeros(3, dtype=np.int32)):
+        with pytest.raises(InputError, match="samples"):
+            s.push(bad)
+    with pytest.warns(BayesheadWarning, match="clipped"):
+        s.push(np.ones(10))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s.push(np.ones(10))  # once only
+    for kw, name in ((dict(sample_rate=0), "sample_rate"), (dict(sample_rate=16000.5), "sample_rate"),
+                     (dict(lookahead=-0.1), "lookahead"), (dict(lookahead=5.0), "lookahead"),
+                     (dict(mode="best"), "mode"), (dict(gains=(1, -1, 1)), "gains"), (dict(alpha=-1.0), "alpha"),
+                     (dict(pitch_floor=300, pitch_ceiling=200), "pitch_ceiling"), (dict(sex="x"), "sex")):
+        with pytest.raises(InputError, match=name):
+            HeadMotionStream(model, e, **kw)
+    with pytest.raises(InputError, match="emotion"):
+        HeadMotionStream(model, "boredom")
+    with pytest.raises(InputError, match="emotion"):
+        s.set_emotion("boredom")
+    with pytest.raises(InputError, match="transition"):
+        s.set_emotion(e, transition=-1)
