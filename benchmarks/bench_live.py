@@ -114,6 +114,14 @@ def cost(model, seconds: float) -> dict:
             "streams_per_core": float(10.0 / np.mean(ms))}
 
 
+def _peak_rss() -> int:
+    """Peak RSS of this process image (VmHWM): ru_maxrss would carry the forking parent's peak over exec."""
+    from _common import peak_rss_bytes
+
+    peak = peak_rss_bytes()
+    return peak if peak is not None else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
 def _memory_child(model_dir: str, seconds: float) -> None:
     _pin()
     from bayeshead.features.audio import load_audio
@@ -131,10 +139,10 @@ def _memory_child(model_dir: str, seconds: float) -> None:
         frames += len(s.push(chunk))
         pos += chunk.size
         if rss_early is None and pos > 60 * a.sample_rate:
-            rss_early = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+            rss_early = _peak_rss()
     frames += len(s.flush())
     print(json.dumps({"seconds": seconds, "frames": frames, "rss_after_60s_bytes": rss_early,
-                      "max_rss_bytes": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024}))
+                      "max_rss_bytes": _peak_rss()}))
 
 
 def figure(q: dict, path: Path) -> None:
