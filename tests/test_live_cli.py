@@ -228,6 +228,7 @@ def test_microphone_without_portaudio_is_one_line(model_dir, monkeypatch, capsys
     [
         (["--osc", "127.0.0.1:0"], "port in [1, 65535]"),
         (["--block-ms", "0"], "block length"),
+        (["--lookahead", "3"], "seconds in [0, 2]"),
         (["--stdin", "12"], ""),
         (["--gain", "-1"], ""),
     ],

@@ -43,6 +43,18 @@ def _block_ms(text: str) -> float:
     return value
 
 
+def _lookahead(text: str) -> float:
+    from bayeshead.live.stream import MAX_LOOKAHEAD_S
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not 0 <= value <= MAX_LOOKAHEAD_S:
+        raise argparse.ArgumentTypeError(f"expected seconds in [0, {MAX_LOOKAHEAD_S:g}], got {text}")
+    return value
+
+
 def _position(text: str) -> tuple[float, float, float]:
     parts = text.split(",")
     try:
@@ -248,7 +260,8 @@ def cmd_live(args) -> int:
             _silence_stdout()
             stop = "output closed"
         n = stream.frames_out
-        cost = f", compute per block median {np.median(costs) * 1e3:.2f} ms, max {np.max(costs) * 1e3:.2f} ms" if costs else ""
+        cost = (f", compute per block median {np.median(costs) * 1e3:.2f} ms, p99 {np.percentile(costs, 99) * 1e3:.2f} ms"
+                if costs else "")
         refused = f"; {sender.n_refused} VMC message(s) refused (no receiver listening?)" if sender and sender.n_refused else ""
         _say(f"[live] stopped ({stop}): {n} poses ({n / 120:.2f} s){cost}{refused}")
         return stop
@@ -287,8 +300,9 @@ def register(sub) -> None:
     p.add_argument("--rate", type=T.bounded_int(1000, 384000), default=None, help="--mic sample rate (default: the device's)")
     p.add_argument("--realtime", action="store_true", help="--wav: feed the audio at real speed")
     p.add_argument("--block-ms", type=_block_ms, default=10.0, metavar="MS", help="audio block length in ms (default 10)")
-    p.add_argument("--lookahead", type=T.positive_float, default=None, metavar="S",
-                   help="seconds of speech the stream waits for before a pose is final (default: the stream's)")
+    p.add_argument("--lookahead", type=_lookahead, default=None, metavar="S",
+                   help="seconds of speech the decoder waits for before a pose is final, in [0, 2]; adds to the delay "
+                   "(default: the largest that keeps the delay within 250 ms, 0 for the default method)")
     p.add_argument("--mode", choices=("map", "posterior"), default="map",
                    help="map: the most probable motion; posterior: one sampled take (default map)")
     p.add_argument("--alpha", type=T.nonneg_float, default=None, help="noise attenuation (default: the model's, or a calibration draw)")
@@ -296,8 +310,8 @@ def register(sub) -> None:
     p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
     O.add_gain_arguments(p)
     p.add_argument("--sex", choices=("female", "male"), default=None, help="pitch range of the speaker (default 75-500 Hz)")
-    p.add_argument("--pitch-floor", type=T.positive_float, default=None, metavar="HZ")
-    p.add_argument("--pitch-ceiling", type=T.positive_float, default=None, metavar="HZ")
+    p.add_argument("--pitch-floor", type=T.positive_float, default=None, metavar="HZ", help="lowest F0 of the speaker")
+    p.add_argument("--pitch-ceiling", type=T.positive_float, default=None, metavar="HZ", help="highest F0 of the speaker")
     p.add_argument("--osc", type=_osc, default=None, metavar="HOST:PORT",
                    help=f"send the poses as VMC messages (OSC over UDP) to a Performer, e.g. 127.0.0.1:{DEFAULT_PORT}")
     p.add_argument("--osc-head-position", type=_position, default=DEFAULT_HEAD_POSITION, metavar="X,Y,Z",
