@@ -188,3 +188,19 @@ def test_upsample_poses_holds_each_frame():
         upsample_poses(y, 0)
     with pytest.raises(InputError, match="poses"):
         upsample_poses(y[:, :2], 4)
+
+
+def test_block_wise_prediction_equals_the_whole(fitted, monkeypatch):
+    """Long prosody is predicted PREDICT_BLOCK frames at a time: the same numbers as one block."""
+    import bayeshead.models.pose_regression as pr
+
+    z = np.random.default_rng(5).standard_normal((1000, F))
+    weights = np.random.default_rng(6).dirichlet(np.ones(K), size=1000)
+    whole = fitted.predict(z, "anger")
+    whole_mean = fitted.predict_weighted(z, "anger", weights)
+    np.testing.assert_array_equal(whole_mean, np.einsum("tk,tkj->tj", weights, whole))
+    monkeypatch.setattr(pr, "PREDICT_BLOCK", 97)  # blocks that do not divide T; edges of blocks and sentence
+    np.testing.assert_allclose(fitted.predict(z, "anger"), whole, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fitted.predict_weighted(z, "anger", weights), whole_mean, rtol=0, atol=1e-12)
+    with pytest.raises(InputError, match="weights: expected shape"):
+        fitted.predict_weighted(z, "anger", weights[:-1])

@@ -246,13 +246,10 @@ def cmd_synth(args) -> int:
     model = _load_model(args.model)
     original, speaker = None, None
     if args.wav is not None:
-        from bayeshead.features.audio import load_audio
-        from bayeshead.features.derivatives import n_prosody_frames
-        from bayeshead.features.prosody import extract_prosody
+        from bayeshead.features.long_audio import wav_motion_frames, wav_prosody
 
-        audio = load_audio(args.wav)
-        n_frames = max(int(round(audio.duration * 120)), 1)
-        prosody = extract_prosody(audio, n_frames=n_prosody_frames(n_frames)).features
+        n_frames, n60 = wav_motion_frames(args.wav)
+        prosody = wav_prosody(args.wav, n_frames=n60).features  # long files chunk by chunk, in bounded memory
         emotion, source = args.emotion, str(args.wav)
     else:
         from bayeshead.data.corpus import load_corpus

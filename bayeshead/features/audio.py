@@ -193,6 +193,17 @@ def load_audio(path, *, expected_sample_rate: int | None = None) -> Audio:
         encoding, or a sample rate other than ``expected_sample_rate``. The
         message names the file.
     """
+    path, rate, data = _read_wav(path, expected_sample_rate, mmap=False)
+    samples = _to_float(data, path)
+    _warn_if_clipped(samples, path)
+    n_channels = 1 if samples.ndim == 1 else samples.shape[1]
+    if samples.ndim == 2:
+        samples = samples.mean(axis=1)
+    return Audio(samples, int(rate), n_channels, str(path.resolve()))
+
+
+def _read_wav(path, expected_sample_rate: int | None, *, mmap: bool) -> tuple[Path, int, np.ndarray]:
+    """Checked ``scipy.io.wavfile.read``: (path, sample rate, data as stored); InputError naming the file."""
     from scipy.io import wavfile
 
     path = Path(os.fspath(path))
@@ -208,7 +219,12 @@ def load_audio(path, *, expected_sample_rate: int | None = None) -> Audio:
         with warnings.catch_warnings():
             # scipy warns for every non-audio chunk (LIST, cue, ...); those are harmless.
             warnings.simplefilter("ignore", wavfile.WavFileWarning)
-            rate, data = wavfile.read(path, mmap=False)
+            try:
+                rate, data = wavfile.read(path, mmap=mmap)
+            except ValueError as exc:
+                if not (mmap and "mmap" in str(exc)):  # 24-bit and other odd containers cannot be mapped
+                    raise
+                rate, data = wavfile.read(path, mmap=False)
     except (ValueError, TypeError, struct.error, EOFError, OSError, ZeroDivisionError, IndexError) as exc:
         # scipy's decoder trusts the header; whatever a corrupt one makes it raise is one line here
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
@@ -219,9 +235,107 @@ def load_audio(path, *, expected_sample_rate: int | None = None) -> Audio:
         raise InputError(
             f"{path}: sample rate is {int(rate)} Hz, expected {int(expected_sample_rate)} Hz"
         )
-    samples = _to_float(data, path)
-    _warn_if_clipped(samples, path)
-    n_channels = 1 if samples.ndim == 1 else samples.shape[1]
-    if samples.ndim == 2:
-        samples = samples.mean(axis=1)
-    return Audio(samples, int(rate), n_channels, str(path.resolve()))
+    return path, int(rate), data
+
+
+class WavStream:
+    """A WAV file read a block of samples at a time (for audio too long to hold as float64).
+
+    The header is parsed and checked as by :func:`load_audio`; the samples
+    stay on disk and :meth:`read` decodes a range of frames to mono float64
+    with the same arithmetic, so ``read(0, n_samples)`` equals
+    ``load_audio(path).samples`` bit for bit. Encodings that cannot be
+    memory-mapped (24-bit) are held in memory as stored (4 bytes a sample).
+
+    Parameters
+    ----------
+    path : str or path-like
+    expected_sample_rate : int, optional
+        As in :func:`load_audio`.
+
+    Attributes
+    ----------
+    path : str
+        The file (absolute).
+    sample_rate, n_samples, n_channels_in : int
+    """
+
+    def __init__(self, path, *, expected_sample_rate: int | None = None):
+        path, rate, data = _read_wav(path, expected_sample_rate, mmap=True)
+        self._file = path
+        self.path = str(path.resolve())
+        self.sample_rate = rate
+        self.n_samples = int(data.shape[0])
+        self.n_channels_in = 1 if data.ndim == 1 else int(data.shape[1])
+        self._dtype = data.dtype
+        if isinstance(data, np.memmap):
+            self._offset, self._data = int(data.offset), None
+            del data  # unmap: pages read later are not kept resident
+        else:
+            self._offset, self._data = 0, data
+
+    @property
+    def duration(self) -> float:
+        """Duration in seconds (``n_samples / sample_rate``)."""
+        return self.n_samples / self.sample_rate
+
+    def read(self, start: int, stop: int) -> np.ndarray:
+        """Samples ``start ... stop - 1`` as mono float64, full scale 1.0 (channels averaged).
+
+        Raises
+        ------
+        InputError
+            A float file with NaN or inf samples in the range, or a read error; the message names the file.
+        """
+        raw = self.read_raw(start, stop)
+        samples = _to_float(raw, self._file)
+        return samples if samples.ndim == 1 else samples.mean(axis=1)
+
+    def read_raw(self, start: int, stop: int) -> np.ndarray:
+        """Samples ``start ... stop - 1`` as stored, shape (n,) or (n, channels)."""
+        start, stop = max(0, int(start)), min(self.n_samples, int(stop))
+        if stop <= start:
+            return np.zeros((0,) if self.n_channels_in == 1 else (0, self.n_channels_in), dtype=self._dtype)
+        if self._data is not None:
+            return self._data[start:stop]
+        width = self.n_channels_in * self._dtype.itemsize
+        try:
+            raw = np.fromfile(self._file, dtype=self._dtype, count=(stop - start) * self.n_channels_in,
+                              offset=self._offset + start * width)
+        except OSError as exc:
+            raise InputError(f"{self._file}: cannot read file: {exc.strerror or exc}") from None
+        if raw.size != (stop - start) * self.n_channels_in:
+            raise InputError(f"{self._file}: truncated WAV file (the samples changed while reading)")
+        return raw if self.n_channels_in == 1 else raw.reshape(-1, self.n_channels_in)
+
+    def scan(self, block: int = 1 << 20) -> tuple[float, float]:
+        """One pass over the file: (mean, peak) of the mono samples, ``peak = max |x - mean|``.
+
+        Warns as :func:`load_audio` does when the audio is clipped (the
+        fraction per channel counted block by block). The peak is what Praat
+        scales its silence threshold by (its "global peak").
+        """
+        clipped = np.zeros(self.n_channels_in, dtype=np.int64)
+        total, lo, hi = 0.0, np.inf, -np.inf
+        for start in range(0, self.n_samples, block):
+            x = _to_float(self.read_raw(start, start + block), self._file)
+            clipped += (np.abs(x) >= CLIPPING_LEVEL).reshape(x.shape[0], -1).sum(axis=0)
+            mono = x if x.ndim == 1 else x.mean(axis=1)
+            total += float(mono.sum())
+            lo, hi = min(lo, float(mono.min())), max(hi, float(mono.max()))
+        worst = float(np.max(clipped)) / self.n_samples
+        if worst > CLIPPED_FRACTION:
+            warnings.warn(
+                f"{self._file}: {100 * worst:.1f} % of the samples are at full scale: the audio is clipped, "
+                "so its energy and F0 may be distorted",
+                BayesheadWarning,
+                stacklevel=2,
+            )
+        mean = total / self.n_samples
+        return mean, max(hi - mean, mean - lo)
+
+    def __repr__(self) -> str:
+        return (
+            f"WavStream({Path(self.path).name!r}, {self.duration:.3f} s, {self.sample_rate} Hz, "
+            f"{self.n_channels_in} channel(s) in)"
+        )

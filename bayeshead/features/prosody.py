@@ -220,6 +220,11 @@ def auto_pitch_range(audio: Audio, *, first_pass=FIRST_PASS_RANGE, sound=None) -
     if sound is None:
         sound = parselmouth.Sound(audio.samples, sampling_frequency=audio.sample_rate)
     f0 = _voiced_f0(_praat_pitch(sound, floor, ceiling, time_step=None))
+    return _range_from_first_pass(f0, audio, floor, ceiling)
+
+
+def _range_from_first_pass(f0: np.ndarray, audio, floor: float, ceiling: float) -> tuple[float, float]:
+    """:func:`auto_pitch_range` from the first pass's voiced F0 (Hz)."""
     if f0.size == 0:
         raise _no_voiced(audio, floor, ceiling)
     q_lo, q_hi = np.quantile(f0, AUTO_QUANTILES)
@@ -260,25 +265,34 @@ def rms_energy_db(samples, sample_rate: int, times, *, window: float = ENERGY_WI
     t = np.asarray(times, dtype=np.float64)
     if x.ndim != 1 or t.ndim != 1:
         raise InputError(f"rms_energy_db: samples and times must be 1-D, got {x.shape} and {t.shape}")
-    n = x.shape[0]
+    lo, hi, count = _energy_windows(x.shape[0], sample_rate, t, window)
+    csum = np.concatenate(([0.0], np.cumsum(x * x)))
+    return _energy_from_sums(csum[lo], csum[hi], count)
+
+
+def _energy_windows(n: int, sample_rate: int, t: np.ndarray, window: float):
+    """Sample ranges ``[lo, hi)`` (clipped to the signal) and their lengths of the windows centred on ``t``."""
     width = max(1, int(round(window * sample_rate)))
     # Window [s, s + width) has its centre at (s + width / 2) / sample_rate.
     start = np.rint(t * sample_rate - width / 2).astype(np.int64)
     lo = np.clip(start, 0, n)
     hi = np.clip(start + width, 0, n)
-    count = hi - lo
-    csum = np.concatenate(([0.0], np.cumsum(x * x)))
+    return lo, hi, hi - lo
+
+
+def _energy_from_sums(sum_lo: np.ndarray, sum_hi: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """dB energy from the running sum of squares at the window ends (see :func:`rms_energy_db`)."""
     floor_power = 10.0 ** (ENERGY_FLOOR_DB / 10.0)
     covered = np.flatnonzero(count > 0)
     if covered.size == 0:
-        return np.full(t.shape, ENERGY_FLOOR_DB)
+        return np.full(count.shape, ENERGY_FLOOR_DB)
     # Rounding of the running sum is ~eps * sum(x**2): for 60 s at 48 kHz full scale that is
     # ~1e-12 in power per window, far below the floor (1e-10). It can still dip a difference
     # a hair below 0 after loud passages, hence the clamp.
-    power = np.maximum(csum[hi[covered]] - csum[lo[covered]], 0.0) / count[covered]
+    power = np.maximum(sum_hi[covered] - sum_lo[covered], 0.0) / count[covered]
     power = np.maximum(power, floor_power)
-    if covered.size < t.size:  # windows wholly outside the signal hold the nearest covered one
-        power = np.interp(np.arange(t.size), covered, power)
+    if covered.size < count.size:  # windows wholly outside the signal hold the nearest covered one
+        power = np.interp(np.arange(count.size), covered, power)
     return 10.0 * np.log10(power)
 
 
@@ -319,26 +333,14 @@ def extract_prosody(
 
     audio = audio_or_path if isinstance(audio_or_path, Audio) else load_audio(audio_or_path)
     where = audio.path or "<array>"
-    sex_range = None if sex is None else _sex_range(sex)
-    floor = _positive_hz(pitch_floor, "pitch_floor")
-    ceiling = _positive_hz(pitch_ceiling, "pitch_ceiling")
-    if floor is not None and ceiling is not None and ceiling <= floor:
-        raise InputError(f"{where}: pitch_ceiling ({ceiling:g} Hz) must be above pitch_floor ({floor:g} Hz)")
-    if n_frames is None:
-        # Integer arithmetic: 2.0 s * 60 must give 120 frames, not ceil(120.00000000000001).
-        n_frames = -(-audio.n_samples * PROSODY_RATE // audio.sample_rate)
-    elif isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 1:
-        raise InputError(f"n_frames: expected a positive integer, got {n_frames!r}")
-    n_frames = int(n_frames)
+    sex_range, floor, ceiling, n_frames = _options(audio, where, pitch_floor, pitch_ceiling, sex, n_frames)
 
     sound = parselmouth.Sound(audio.samples, sampling_frequency=audio.sample_rate)
     if floor is None or ceiling is None:
         if sex_range is not None:
             default = sex_range
         else:
-            # A given bound also bounds the first pass (a given floor sets the minimum duration).
-            first = (floor or FIRST_PASS_RANGE[0], ceiling or max(FIRST_PASS_RANGE[1], 2 * (floor or 0)))
-            default = auto_pitch_range(audio, first_pass=first, sound=sound)
+            default = auto_pitch_range(audio, first_pass=_first_pass_range(floor, ceiling), sound=sound)
         floor = default[0] if floor is None else floor
         ceiling = default[1] if ceiling is None else ceiling
     _check_range(floor, ceiling, audio, where)
@@ -348,18 +350,10 @@ def extract_prosody(
     is_voiced = smoothed.selected_array["frequency"] > 0  # Smooth keeps Praat's voicing decisions
     if not is_voiced.any():
         raise _no_voiced(audio, floor, ceiling)
-    frame_times = np.asarray(smoothed.xs())
-    f0_frames = smoothed.interpolate().selected_array["frequency"]
-    known = f0_frames > 0
-    # Interior gaps are already filled by Praat; np.interp holds the ends at the nearest voiced value.
-    f0_frames = np.interp(frame_times, frame_times[known], f0_frames[known])
-
     times = np.arange(n_frames) / PROSODY_RATE
-    f0 = np.interp(times, frame_times, f0_frames)
-    nearest = np.rint((times - frame_times[0]) / smoothed.dt).astype(np.int64)
-    inside = (nearest >= 0) & (nearest < frame_times.size)
-    voiced = np.zeros(n_frames, dtype=bool)
-    voiced[inside] = is_voiced[nearest[inside]]
+    f0, voiced = _on_grid(
+        np.asarray(smoothed.xs()), is_voiced, smoothed.interpolate().selected_array["frequency"], smoothed.dt, times
+    )
     energy = rms_energy_db(audio.samples, audio.sample_rate, times)
     return Prosody(
         features=prosody_features(f0, energy, rate=PROSODY_RATE),
@@ -370,3 +364,36 @@ def extract_prosody(
         sample_rate=audio.sample_rate,
         source=where,
     )
+
+
+def _on_grid(frame_times, is_voiced, f0_frames, dt: float, times):
+    """Praat's smoothed, interpolated pitch frames onto the 60 Hz ``times``: (f0, voiced)."""
+    known = f0_frames > 0
+    # Interior gaps are already filled by Praat; np.interp holds the ends at the nearest voiced value.
+    f0_frames = np.interp(frame_times, frame_times[known], f0_frames[known])
+    f0 = np.interp(times, frame_times, f0_frames)
+    nearest = np.rint((times - frame_times[0]) / dt).astype(np.int64)
+    inside = (nearest >= 0) & (nearest < frame_times.size)
+    voiced = np.zeros(times.size, dtype=bool)
+    voiced[inside] = is_voiced[nearest[inside]]
+    return f0, voiced
+
+
+def _options(audio, where: str, pitch_floor, pitch_ceiling, sex, n_frames):
+    """:func:`extract_prosody`'s options checked: (sex range or None, floor or None, ceiling or None, n_frames)."""
+    sex_range = None if sex is None else _sex_range(sex)
+    floor = _positive_hz(pitch_floor, "pitch_floor")
+    ceiling = _positive_hz(pitch_ceiling, "pitch_ceiling")
+    if floor is not None and ceiling is not None and ceiling <= floor:
+        raise InputError(f"{where}: pitch_ceiling ({ceiling:g} Hz) must be above pitch_floor ({floor:g} Hz)")
+    if n_frames is None:
+        # Integer arithmetic: 2.0 s * 60 must give 120 frames, not ceil(120.00000000000001).
+        n_frames = -(-audio.n_samples * PROSODY_RATE // audio.sample_rate)
+    elif isinstance(n_frames, bool) or not isinstance(n_frames, (int, np.integer)) or n_frames < 1:
+        raise InputError(f"n_frames: expected a positive integer, got {n_frames!r}")
+    return sex_range, floor, ceiling, int(n_frames)
+
+
+def _first_pass_range(floor: float | None, ceiling: float | None) -> tuple[float, float]:
+    """A given bound also bounds the first pass (a given floor sets the minimum duration)."""
+    return (floor or FIRST_PASS_RANGE[0], ceiling or max(FIRST_PASS_RANGE[1], 2 * (floor or 0)))

@@ -369,10 +369,13 @@ class CompositeHMM:
             log_beta = _backward_dense(log_trans, flat).reshape(T, K, S)
         log_lik = _logsumexp(log_alpha[-1].ravel(), axis=0)
         self._raise_if_impossible(log_lik, log_alpha)
-        log_gamma = (log_alpha + log_beta).reshape(T, -1)
+        # in place (same numbers): a long utterance holds (T, K, S) floats twice, not four times
+        log_alpha += log_beta
+        del log_beta
+        log_gamma = log_alpha.reshape(T, -1)
         # Normalise each frame by its own sum (equal to log_lik up to rounding).
         log_gamma -= _logsumexp(log_gamma, axis=1)[:, None]
-        gamma = np.exp(log_gamma).reshape(T, K, S)
+        gamma = np.exp(log_gamma, out=log_gamma).reshape(T, K, S)
         return Posterior(
             log_likelihood=float(log_lik),
             state_posteriors=_readonly(gamma),

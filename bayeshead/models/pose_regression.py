@@ -40,7 +40,11 @@ from scipy import linalg
 from bayeshead._errors import BayesheadError, FileFormatError, InputError
 from bayeshead.data.emotions import EMOTIONS, normalize_emotion
 
-__all__ = ["PoseRegression", "stack_window", "upsample_poses"]
+__all__ = ["PREDICT_BLOCK", "PoseRegression", "stack_window", "upsample_poses"]
+
+PREDICT_BLOCK = 8192
+"""Frames (60 Hz, 2.3 min) predicted at a time: longer prosody is predicted block by block, so
+that its stacked windows ((2 w + 1) F floats a frame, 1.5 kB at w = 15) are never held whole."""
 
 
 def stack_window(features, half_width: int) -> np.ndarray:
@@ -256,13 +260,62 @@ class PoseRegression:
         ndarray, shape (T, K, 3)
             Degrees.
         """
+        j, z = self._prosody(prosody, emotion)
+        if z.shape[0] <= PREDICT_BLOCK:
+            return self._predict(stack_window(z, self.half_width), j)
+        out = np.empty((z.shape[0], self.n_clusters_, 3))
+        for a, b, X in self._blocks(z):
+            out[a:b] = self._predict(X, j)
+        return out
+
+    def predict_weighted(self, prosody, emotion, weights) -> np.ndarray:
+        """``sum_k weights_tk E[y_t | x_t, k]``, e.g. the MMSE pose under cluster posteriors.
+
+        Equals ``np.einsum("tk,tkj->tj", weights, self.predict(prosody, emotion))``
+        (bit for bit), computed :data:`PREDICT_BLOCK` frames at a time so
+        that neither the stacked windows nor the per-cluster predictions of
+        a long utterance are held whole.
+
+        Parameters
+        ----------
+        prosody : array_like, shape (T, F)
+        emotion : str
+        weights : array_like, shape (T, K)
+
+        Returns
+        -------
+        ndarray, shape (T, 3)
+            Degrees.
+        """
+        j, z = self._prosody(prosody, emotion)
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (z.shape[0], self.n_clusters_):
+            raise InputError(f"weights: expected shape ({z.shape[0]}, {self.n_clusters_}), got {w.shape}")
+        if z.shape[0] <= PREDICT_BLOCK:
+            return np.einsum("tk,tkj->tj", w, self._predict(stack_window(z, self.half_width), j))
+        out = np.empty((z.shape[0], 3))
+        for a, b, X in self._blocks(z):
+            out[a:b] = np.einsum("tk,tkj->tj", w[a:b], self._predict(X, j))
+        return out
+
+    def _prosody(self, prosody, emotion) -> tuple[int, np.ndarray]:
         j = self._index(emotion)
         z = np.asarray(prosody, dtype=np.float64)
         if z.ndim != 2 or z.shape[1] != self.n_features_:
             raise InputError(f"prosody: expected shape (T, {self.n_features_}), got {z.shape}")
-        X = stack_window(z, self.half_width)
+        return j, z
+
+    def _predict(self, X: np.ndarray, j: int) -> np.ndarray:
         pooled = X @ self.coef_[j].T  # (T, 3)
         return pooled[:, None, :] + self.cluster_intercept_[j][None] + np.einsum("td,kqd->tkq", X, self.cluster_coef_[j])
+
+    def _blocks(self, z: np.ndarray):
+        """``(a, b, stack_window(z)[a:b])`` for blocks of :data:`PREDICT_BLOCK` frames (the same numbers)."""
+        w, t = int(self.half_width), z.shape[0]
+        for a in range(0, t, PREDICT_BLOCK):
+            b = min(a + PREDICT_BLOCK, t)
+            around = z[np.clip(np.arange(a - w, b + w), 0, t - 1)]  # the block and w frames of context each side
+            yield a, b, stack_window(around, w)[w : w + b - a]
 
     # ------------------------------------------------------------- storage
     def to_arrays(self) -> dict[str, np.ndarray]:

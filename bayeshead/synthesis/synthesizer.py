@@ -528,7 +528,7 @@ class HeadMotionSynthesizer:
             poses = self.means_[path]
         else:
             gamma = comp.forward_backward(log_em).cluster_posteriors
-            poses = upsample_poses(np.einsum("tk,tkj->tj", gamma, self.pose_regression_.predict(z, e)), n_frames)
+            poses = upsample_poses(self.pose_regression_.predict_weighted(z, e, gamma), n_frames)
         return BaseTrajectory(dec.clusters, path, poses, float(dec.log_prob))
 
     def cluster_poses(self, prosody, emotion, clusters_60, *, speaker=None) -> np.ndarray:
@@ -613,13 +613,10 @@ class HeadMotionSynthesizer:
 
         The output lasts as long as the audio (``round(duration * 120)`` frames).
         """
-        from bayeshead.features.audio import load_audio
-        from bayeshead.features.derivatives import n_prosody_frames
-        from bayeshead.features.prosody import extract_prosody
+        from bayeshead.features.long_audio import wav_motion_frames, wav_prosody
 
-        audio = load_audio(wav)
-        n = max(int(round(audio.duration * MOTION_RATE)), 1)
-        pro = extract_prosody(audio, n_frames=n_prosody_frames(n))
+        n, n60 = wav_motion_frames(wav)
+        pro = wav_prosody(wav, n_frames=n60)  # long files chunk by chunk (bayeshead.features.long_audio)
         return self.synthesize(pro.features, emotion, n_frames=n, **kwargs)
 
     # ------------------------------------------------------------- storage
