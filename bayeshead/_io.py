@@ -202,6 +202,18 @@ def write_text(path, text: str, *, force: bool = True, encoding: str = "utf-8") 
             fh.write(text)
 
 
+def write_text_chunks(path, chunks, *, force: bool = True, encoding: str = "utf-8") -> None:
+    """Write the strings of ``chunks`` (an iterable) to ``path`` atomically, one after the other.
+
+    For long outputs made piece by piece (e.g. 30 minutes of motion): the
+    text is never held whole.
+    """
+    with atomic_path(path, force=force) as tmp:
+        with open(tmp, "w", encoding=encoding, newline="") as fh:
+            for chunk in chunks:
+                fh.write(chunk)
+
+
 def write_bytes(path, data, *, force: bool = True) -> None:
     """Write ``data`` (bytes-like) to ``path`` atomically."""
     with atomic_path(path, force=force) as tmp:

@@ -77,21 +77,28 @@ def _osc(text: str) -> tuple[str, int]:
 
 # ----------------------------------------------------------------- sources
 def _wav_blocks(path: Path, block_ms: float, realtime: bool):
-    """(sample rate, generator of float blocks) of a WAV file, paced at real speed with ``realtime``."""
-    from bayeshead.features.audio import load_audio
+    """(sample rate, generator of float blocks) of a WAV file, paced at real speed with ``realtime``.
 
-    audio = load_audio(path)
-    rate = int(audio.sample_rate)
+    The file is read from disk a second at a time (:class:`~bayeshead.features.audio.WavStream`,
+    the samples of :func:`~bayeshead.features.audio.load_audio`), so its length does not bound memory.
+    """
+    from bayeshead.features.audio import WavStream
+
+    wav = WavStream(path)
+    rate, total = int(wav.sample_rate), wav.n_samples
     n = max(1, int(round(rate * block_ms / 1000.0)))
+    per_read = n * max(1, rate // n)  # about one second, whole blocks
 
     def gen():
         start = time.monotonic()
-        for i in range(0, audio.n_samples, n):
-            if realtime:  # a block is available once its last sample has been "spoken"
-                wait = start + min(i + n, audio.n_samples) / rate - time.monotonic()
-                if wait > 0:
-                    time.sleep(wait)
-            yield audio.samples[i:i + n]
+        for lo in range(0, total, per_read):
+            chunk = wav.read(lo, lo + per_read)
+            for j in range(0, chunk.size, n):
+                if realtime:  # a block is available once its last sample has been "spoken"
+                    wait = start + min(lo + j + n, total) / rate - time.monotonic()
+                    if wait > 0:
+                        time.sleep(wait)
+                yield chunk[j:j + n]
 
     return rate, gen()
 

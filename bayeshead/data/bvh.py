@@ -232,6 +232,11 @@ def read_bvh_head(path, *, joint: str = "Head", reference: str = "parent") -> tu
 
 def format_bvh(angles, *, rate: float = MOTION_RATE, joint: str = "Head") -> str:
     """BVH text for a single rotating joint carrying (pitch, yaw, roll) in degrees."""
+    return "".join(iter_bvh(angles, rate=rate, joint=joint))
+
+
+def iter_bvh(angles, *, rate: float = MOTION_RATE, joint: str = "Head", chunk_rows: int = 8192):
+    """:func:`format_bvh` as successive pieces of text (joined, the same string)."""
     a = np.asarray(angles, dtype=float)
     if a.ndim != 2 or a.shape[1] != 3:
         raise InputError(f"angles: expected shape (T, 3), got {a.shape}")
@@ -250,8 +255,9 @@ def format_bvh(angles, *, rate: float = MOTION_RATE, joint: str = "Head") -> str
         f"Frames: {a.shape[0]}\n"
         f"Frame Time: {1.0 / rate:.8f}\n"
     )
-    body = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in a)
-    return header + body + ("\n" if body else "")
+    yield header
+    for lo in range(0, a.shape[0], chunk_rows):
+        yield "".join(" ".join(f"{v:.6f}" for v in row) + "\n" for row in a[lo : lo + chunk_rows])
 
 
 def write_bvh(path, angles, *, rate: float = MOTION_RATE, joint: str = "Head", force: bool = True) -> Path:

@@ -134,16 +134,33 @@ def read_motion(path, *, bvh_joint: str = "Head", bvh_reference: str = "parent")
     return read_plain_csv(path)
 
 
+CHUNK_ROWS = 8192
+"""Rows formatted at a time by the chunked writers (the text of a long table is never held whole)."""
+
+
+def iter_table_csv(header, columns, *, chunk_rows: int = CHUNK_ROWS):
+    """:func:`format_table_csv` as successive pieces of text (joined, the same string)."""
+    data = np.column_stack([np.asarray(c, dtype=float) for c in columns])
+    yield ",".join(header) + "\n"
+    for a in range(0, data.shape[0], chunk_rows):
+        yield "".join(",".join(repr(v) for v in row) + "\n" for row in data[a : a + chunk_rows].tolist())
+
+
 def format_table_csv(header, columns) -> str:
     """CSV text with shortest round-trip float formatting (``repr``), so values read back exactly."""
-    data = np.column_stack([np.asarray(c, dtype=float) for c in columns]).tolist()
-    lines = [",".join(header)]
-    lines += [",".join(repr(v) for v in row) for row in data]
-    return "\n".join(lines) + "\n"
+    return "".join(iter_table_csv(header, columns))
+
+
+def _motion_columns(angles, rate: float):
+    a = np.asarray(angles, dtype=float).reshape(-1, 3)
+    return [np.arange(a.shape[0]) / rate, a[:, 0], a[:, 1], a[:, 2]]
+
+
+def iter_motion_csv(angles, *, rate: float):
+    """:func:`format_motion_csv` as successive pieces of text."""
+    return iter_table_csv(["time", "pitch", "yaw", "roll"], _motion_columns(angles, rate))
 
 
 def format_motion_csv(angles, *, rate: float) -> str:
     """``time,pitch,yaw,roll`` CSV text for angles (T, 3) sampled at ``rate`` Hz."""
-    a = np.asarray(angles, dtype=float).reshape(-1, 3)
-    t = np.arange(a.shape[0]) / rate
-    return format_table_csv(["time", "pitch", "yaw", "roll"], [t, a[:, 0], a[:, 1], a[:, 2]])
+    return "".join(iter_motion_csv(angles, rate=rate))

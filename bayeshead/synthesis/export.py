@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from bayeshead._errors import InputError
-from bayeshead._io import write_text
-from bayeshead.data.bvh import format_bvh
+from bayeshead._io import write_text_chunks
+from bayeshead.data.bvh import iter_bvh
 from bayeshead.data.corpus import MOTION_RATE
-from bayeshead.data.motion_io import format_motion_csv
+from bayeshead.data.motion_io import iter_motion_csv
 
 FORMATS = ("csv", "bvh", "glb")
 """Take formats, in the order they are written."""
@@ -71,11 +71,11 @@ def write_takes(
         for fmt in formats:
             path = folder / f"{prefix}_{i}.{fmt}"
             if fmt == "csv":
-                write_text(path, format_motion_csv(take, rate=MOTION_RATE), force=force)
+                write_text_chunks(path, iter_motion_csv(take, rate=MOTION_RATE), force=force)
             elif fmt == "bvh" and bvh_template is not None:
                 bvh_template.write(path, take, rate=MOTION_RATE, axes=bvh_axes, others=bvh_others, force=force)
             elif fmt == "bvh":
-                write_text(path, format_bvh(take, rate=MOTION_RATE), force=force)
+                write_text_chunks(path, iter_bvh(take, rate=MOTION_RATE), force=force)
             else:
                 from bayeshead.synthesis.gltf import write_glb
 
