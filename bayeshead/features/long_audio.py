@@ -37,19 +37,16 @@ import numpy as np
 from bayeshead._errors import InputError
 from bayeshead.data.corpus import PROSODY_RATE
 from bayeshead.features.audio import WavStream, load_audio
-from bayeshead.features.derivatives import prosody_features
 from bayeshead.features.prosody import (
     ENERGY_WINDOW_S,
     PERIODS_PER_WINDOW,
-    SMOOTH_BANDWIDTH_HZ,
     _PITCH_TIME_STEP,
     Prosody,
     _check_range,
     _energy_from_sums,
     _energy_windows,
     _first_pass_range,
-    _no_voiced,
-    _on_grid,
+    _from_pitch,
     _options,
     _praat_pitch,
     _range_from_first_pass,
@@ -129,24 +126,10 @@ def wav_prosody(
     times = np.arange(n_frames) / PROSODY_RATE
     pitch = _ChunkedPitch(stream, tiles, peak, floor, ceiling, _PITCH_TIME_STEP)
     raw, energy = pitch.second_pass(times)
-    smoothed = raw.smooth(SMOOTH_BANDWIDTH_HZ)
-    is_voiced = smoothed.selected_array["frequency"] > 0  # Smooth keeps Praat's voicing decisions
-    if not is_voiced.any():
-        raise _no_voiced(stream, floor, ceiling)
-    f0, voiced = _on_grid(
-        np.asarray(smoothed.xs()), is_voiced, smoothed.interpolate().selected_array["frequency"], smoothed.dt, times
-    )
-    del raw, smoothed
+    out = _from_pitch(raw, times, energy, stream, floor, ceiling, where)
+    del raw
     _release_heap()
-    return Prosody(
-        features=prosody_features(f0, energy, rate=PROSODY_RATE),
-        voiced=voiced,
-        times=times,
-        pitch_floor=float(floor),
-        pitch_ceiling=float(ceiling),
-        sample_rate=stream.sample_rate,
-        source=where,
-    )
+    return out
 
 
 def wav_motion_frames(path) -> tuple[int, int]:

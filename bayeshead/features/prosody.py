@@ -346,15 +346,24 @@ def extract_prosody(
     _check_range(floor, ceiling, audio, where)
 
     pitch = _praat_pitch(sound, floor, ceiling, time_step=_PITCH_TIME_STEP)
+    times = np.arange(n_frames) / PROSODY_RATE
+    return _from_pitch(pitch, times, rms_energy_db(audio.samples, audio.sample_rate, times), audio, floor, ceiling, where)
+
+
+def _from_pitch(pitch, times, energy, audio, floor: float, ceiling: float, where: str) -> Prosody:
+    """The Prosody of Praat's raw pitch on the whole signal: Smooth, Interpolate, the 60 Hz ``times``.
+
+    ``energy`` is the energy contour on ``times``; ``audio`` (an Audio or a WavStream) names the
+    signal in errors and gives its rate.
+    """
     smoothed = pitch.smooth(SMOOTH_BANDWIDTH_HZ)
     is_voiced = smoothed.selected_array["frequency"] > 0  # Smooth keeps Praat's voicing decisions
     if not is_voiced.any():
         raise _no_voiced(audio, floor, ceiling)
-    times = np.arange(n_frames) / PROSODY_RATE
     f0, voiced = _on_grid(
         np.asarray(smoothed.xs()), is_voiced, smoothed.interpolate().selected_array["frequency"], smoothed.dt, times
     )
-    energy = rms_energy_db(audio.samples, audio.sample_rate, times)
+    del smoothed
     return Prosody(
         features=prosody_features(f0, energy, rate=PROSODY_RATE),
         voiced=voiced,
