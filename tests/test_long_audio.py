@@ -11,7 +11,7 @@ test allows 1e-9 Hz so that it checks the stitching, not Praat's rounding.
 """
 from __future__ import annotations
 
-import glob
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,7 +22,7 @@ from bayeshead.features.audio import WavStream, load_audio
 from bayeshead.features.long_audio import wav_motion_frames, wav_prosody
 from bayeshead.features.prosody import extract_prosody
 
-CLIPS = sorted(glob.glob("tests/data/crema_d/speech/*.wav"))
+CLIPS = sorted(str(p) for p in (Path(__file__).parent / "data" / "crema_d" / "speech").glob("*.wav"))
 
 
 @pytest.fixture(scope="module")
