@@ -166,24 +166,24 @@ def test_a_closed_pipe_stops_cleanly(model_dir, wav):
 
 
 def test_microphone_adapter_with_a_fake_sounddevice(model_dir, wav, tmp_path, monkeypatch, capsys):
-    """CI has no microphone: a stand-in sounddevice feeds the clip through the callback, then 'Ctrl-C'."""
-    import _thread
-
+    """CI has no microphone: a stand-in sounddevice feeds the clip through the callback from its own thread,
+    then finishes the stream (as PortAudio does when the device goes away)."""
     samples = load_audio(wav).samples.astype(np.float32)
+    threads = []
 
     class InputStream:
-        def __init__(self, *, device, channels, samplerate, blocksize, dtype, callback):
+        def __init__(self, *, device, channels, samplerate, blocksize, dtype, callback, finished_callback):
             assert channels == 1 and samplerate == 16000 and dtype == "float32"
-            self.callback, self.n = callback, blocksize
+            self.callback, self.finished, self.n = callback, finished_callback, blocksize
 
         def __enter__(self):
             def feed():
                 for i in range(0, samples.size, self.n):
                     self.callback(samples[i:i + self.n, None], self.n, None, None)
-                time.sleep(0.5)  # let the main thread drain the queue
-                _thread.interrupt_main()
+                self.finished()
 
-            threading.Thread(target=feed, daemon=True).start()
+            threads.append(threading.Thread(target=feed, daemon=True))
+            threads[-1].start()
             return self
 
         def __exit__(self, *exc):
@@ -195,15 +195,14 @@ def test_microphone_adapter_with_a_fake_sounddevice(model_dir, wav, tmp_path, mo
     )
     monkeypatch.setitem(sys.modules, "sounddevice", fake)
     out = tmp_path / "mic.csv"
-    assert main(["live", str(model_dir), "--emotion", "neutral", "--mic", "-o", str(out)]) == 0  # Ctrl-C ends --mic
+    assert main(["live", str(model_dir), "--emotion", "neutral", "--mic", "-o", str(out)]) == 0
+    threads[0].join(timeout=10)
     err = capsys.readouterr().err
-    assert "listening on fake mic" in err and "stopped (Ctrl-C)" in err
+    assert "listening on fake mic" in err and "input stream ended" in err and "stopped (end of input)" in err
     ref = tmp_path / "ref.csv"
     assert main(["live", str(model_dir), "--emotion", "neutral", "--wav", str(wav), "-o", str(ref)]) == 0
-    mic, whole = _read_csv(out), _read_csv(ref)
-    # the microphone stops without a flush of the utterance end: its poses are the first ones of the WAV's
-    assert 0 < mic.shape[0] <= whole.shape[0]
-    np.testing.assert_allclose(mic, whole[: mic.shape[0]], atol=2e-6)
+    # float32 from the microphone, float64 from the WAV: the same int16 samples, so the same values
+    assert out.read_text() == ref.read_text()
 
 
 def test_microphone_without_portaudio_is_one_line(model_dir, monkeypatch, capsys):

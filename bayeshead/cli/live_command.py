@@ -130,8 +130,15 @@ def _stdin_blocks(rate: int, block_ms: float):
     return rate, gen()
 
 
+_MIC_ENDED = object()
+
+
 def _mic_blocks(device, rate: int | None, block_ms: float):
-    """Blocks from a microphone through sounddevice (the ``live`` extra); Ctrl-C ends."""
+    """Blocks from a microphone through sounddevice (the ``live`` extra).
+
+    Ctrl-C ends it; so does the input stream finishing on its own (the device
+    gone, PortAudio stopping it), which ends the utterance like the end of a file.
+    """
     try:
         import sounddevice as sd
     except ImportError:
@@ -153,10 +160,14 @@ def _mic_blocks(device, rate: int | None, block_ms: float):
         q.put(indata[:, 0].copy())
 
     def gen():
-        with sd.InputStream(device=dev, channels=1, samplerate=rate, blocksize=n, dtype="float32", callback=callback):
+        with sd.InputStream(device=dev, channels=1, samplerate=rate, blocksize=n, dtype="float32", callback=callback,
+                            finished_callback=lambda: q.put(_MIC_ENDED)):
             _say(f"[live] listening on {info['name']} at {rate} Hz; Ctrl-C stops")
             while True:
                 item = q.get()
+                if item is _MIC_ENDED:
+                    _say("[live] the input stream ended")
+                    return
                 if isinstance(item, np.ndarray):
                     yield item
                 else:
