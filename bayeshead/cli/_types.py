@@ -33,6 +33,27 @@ def bounded_int(lo: int, hi: int):
     return check
 
 
+def float_in(lo: float, hi: float, *, number: str, quantity: str, unit: str = "", lo_open: bool = False):
+    """A float in ``[lo, hi]`` (``(lo, hi]`` with ``lo_open``); NaN and infinity are out of range.
+
+    Messages: ``expected <number>, got 'x'`` for text that is not a number,
+    ``expected <quantity> in [lo, hi]<unit>, got v`` for a value out of range.
+    """
+
+    def check(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {number}, got {text!r}") from None
+        if not ((lo < value) if lo_open else (lo <= value)) or not value <= hi:  # also refuses nan
+            bracket = "(" if lo_open else "["
+            raise argparse.ArgumentTypeError(f"expected {quantity} in {bracket}{lo:g}, {hi:g}]{unit}, got {text}")
+        return value
+
+    check.__name__ = quantity
+    return check
+
+
 def seed(text: str) -> int:
     value = _number(text, int)
     if value < 0:

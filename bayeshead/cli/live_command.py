@@ -33,26 +33,14 @@ def _say(*parts) -> None:
     print(*parts, file=sys.stderr, flush=True)
 
 
-def _block_ms(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a block length in milliseconds, got {text!r}") from None
-    if not 0 < value <= MAX_BLOCK_MS:
-        raise argparse.ArgumentTypeError(f"expected a block length in (0, {MAX_BLOCK_MS:g}] ms, got {text}")
-    return value
+_block_ms = T.float_in(0.0, MAX_BLOCK_MS, number="a block length in milliseconds", quantity="a block length",
+                       unit=" ms", lo_open=True)
 
 
 def _lookahead(text: str) -> float:
     from bayeshead.live.stream import MAX_LOOKAHEAD_S
 
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not 0 <= value <= MAX_LOOKAHEAD_S:
-        raise argparse.ArgumentTypeError(f"expected seconds in [0, {MAX_LOOKAHEAD_S:g}], got {text}")
-    return value
+    return T.float_in(0.0, MAX_LOOKAHEAD_S, number="seconds", quantity="seconds")(text)
 
 
 def _position(text: str) -> tuple[float, float, float]:

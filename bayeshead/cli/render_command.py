@@ -20,14 +20,7 @@ def _say(*parts) -> None:
     print(*parts, file=sys.stderr, flush=True)
 
 
-def _fps(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of frames per second, got {text!r}") from None
-    if not MIN_FPS <= value <= MAX_FPS:  # also refuses nan and inf
-        raise argparse.ArgumentTypeError(f"expected frames per second in [{MIN_FPS:g}, {MAX_FPS:g}], got {text}")
-    return value
+_fps = T.float_in(MIN_FPS, MAX_FPS, number="a number of frames per second", quantity="frames per second")
 
 
 def _labels(text: str) -> list[str]:
