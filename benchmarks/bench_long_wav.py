@@ -67,9 +67,10 @@ def main(argv=None) -> int:
             print(proc.stderr[-2000:], file=sys.stderr)
             return 1
         r = json.loads(proc.stdout.strip().splitlines()[-1])
-    mb = r["max_rss_bytes"] / 2**20
-    print(f"{args.minutes:g} min of audio: synth --wav in {r['total_s']:.1f} s, peak RSS {mb:.0f} MiB "
-          f"(target {TARGET_MB:g} MB for 30 min: {'met' if mb <= TARGET_MB else 'missed'})")
+    mib, mb = r["max_rss_bytes"] / 2**20, r["max_rss_bytes"] / 1e6
+    verdict = ("met" if mb <= TARGET_MB else "missed") if args.minutes == 30 else "applies to 30 min"
+    print(f"{args.minutes:g} min of audio: synth --wav in {r['total_s']:.1f} s, peak RSS {mib:.0f} MiB = {mb:.0f} MB "
+          f"(target {TARGET_MB:g} MB for 30 min: {verdict})")
     return 0
 
 

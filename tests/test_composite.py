@@ -658,3 +658,35 @@ def test_upsample_path():
 def test_upsample_path_bad_inputs(path, n, match):
     with pytest.raises(InputError, match=match):
         upsample_path(np.array(path), n)
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_posteriors_do_not_depend_on_the_normalisation_block(engine, rng, monkeypatch):
+    """forward_backward normalises the frames in blocks (memory of long files): every block size gives
+    the same numbers, bit for bit, including a last block shorter than the others."""
+    import tracemalloc
+
+    import bayeshead.models.composite as composite
+
+    m = random_model(rng, 16, 2)
+    em = random_emissions(rng, 1003, 16, 2)
+    ref = m.forward_backward(em, engine=engine)
+    for block in (1, 7, 1003, 5000):
+        monkeypatch.setattr(composite, "POSTERIOR_BLOCK", block)
+        post = m.forward_backward(em, engine=engine)
+        np.testing.assert_array_equal(post.state_posteriors, ref.state_posteriors)
+        np.testing.assert_array_equal(post.cluster_posteriors, ref.cluster_posteriors)
+        assert post.log_likelihood == ref.log_likelihood
+    # with small blocks the traced peak is alpha and beta (plus blocks): unblocked, the normalisation
+    # adds (T, K, S) temporaries (measured 3.0 lattices with numpy, 3.5 with numba, against 2.0 and 2.5)
+    em = random_emissions(rng, 20000, 16, 2)
+    monkeypatch.setattr(composite, "POSTERIOR_BLOCK", 256)
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        m.forward_backward(em, engine=engine)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    lattice = em.nbytes
+    assert peak < 2.8 * lattice, f"peak {peak / lattice:.2f} lattices"

@@ -32,18 +32,15 @@ import numpy as np
 
 from bayeshead._errors import InputError
 from bayeshead._random import as_generator
+from bayeshead.models import _composite_kernels as _ck
 from bayeshead.models._composite_kernels import (
     HAVE_NUMBA,
     _backward_dense,
-    _backward_numba,
     _entry_log_mass,
-    _ffbs_numba,
     _ffbs_numpy,
     _forward_dense,
-    _forward_numba,
     _logsumexp,
     _viterbi_dense,
-    _viterbi_numba,
 )
 
 __all__ = ["CompositeHMM", "DecodeResult", "Posterior", "upsample_path", "HAVE_NUMBA"]
@@ -51,6 +48,8 @@ __all__ = ["CompositeHMM", "DecodeResult", "Posterior", "upsample_path", "HAVE_N
 Engine = Literal["auto", "numba", "numpy"]
 
 _SUM_TOL = 1e-6
+POSTERIOR_BLOCK = 4096
+"""Frames normalised at a time in :meth:`CompositeHMM.forward_backward` (bounds its temporaries)."""
 """Tolerance on probability rows summing to one."""
 
 
@@ -308,7 +307,7 @@ class CompositeHMM:
         """
         em = self._check_emissions(log_emissions)
         if _use_numba(engine):
-            log_prob, states = _viterbi_numba(*self._kernel_args(), em)
+            log_prob, states = _ck._viterbi_numba(*self._kernel_args(), em)
         else:
             log_prob, states = _viterbi_dense(*self.dense(), em.reshape(em.shape[0], -1))
         if log_prob == -np.inf:
@@ -360,8 +359,8 @@ class CompositeHMM:
         T, K, S = em.shape
         if _use_numba(engine):
             args = self._kernel_args()
-            log_alpha, _ = _forward_numba(*args, em)
-            log_beta = _backward_numba(*args, em)
+            log_alpha, _ = _ck._forward_numba(*args, em)
+            log_beta = _ck._backward_numba(*args, em)
         else:
             log_start, log_trans = self.dense()
             flat = em.reshape(T, -1)
@@ -373,9 +372,14 @@ class CompositeHMM:
         log_alpha += log_beta
         del log_beta
         log_gamma = log_alpha.reshape(T, -1)
-        # Normalise each frame by its own sum (equal to log_lik up to rounding).
-        log_gamma -= _logsumexp(log_gamma, axis=1)[:, None]
-        gamma = np.exp(log_gamma, out=log_gamma).reshape(T, K, S)
+        # Normalise each frame by its own sum (equal to log_lik up to rounding),
+        # in blocks of frames: the row-wise arithmetic is the same, and the
+        # temporaries are a block, not two more (T, K, S) arrays.
+        for a in range(0, T, POSTERIOR_BLOCK):
+            block = log_gamma[a : a + POSTERIOR_BLOCK]
+            block -= _logsumexp(block, axis=1)[:, None]
+            np.exp(block, out=block)
+        gamma = log_gamma.reshape(T, K, S)
         return Posterior(
             log_likelihood=float(log_lik),
             state_posteriors=_readonly(gamma),
@@ -441,14 +445,14 @@ class CompositeHMM:
         log_init, start, trans, exit_, gb = self._kernel_args()
         numba_engine = _use_numba(engine)
         if numba_engine:
-            log_alpha, log_entry = _forward_numba(log_init, start, trans, exit_, gb, em)
+            log_alpha, log_entry = _ck._forward_numba(log_init, start, trans, exit_, gb, em)
         else:
             log_start, log_trans = self.dense()
             log_alpha = _forward_dense(log_start, log_trans, em.reshape(T, -1)).reshape(T, K, S)
             log_entry = _entry_log_mass(log_alpha, exit_, gb)
         self._raise_if_impossible(_logsumexp(log_alpha[-1].ravel(), axis=0), log_alpha)
         if numba_engine:
-            return _ffbs_numba(log_alpha, log_entry, start, trans, exit_, gb, uniforms)
+            return _ck._ffbs_numba(log_alpha, log_entry, start, trans, exit_, gb, uniforms)
         return _ffbs_numpy(log_alpha, log_entry, start, trans, exit_, gb, uniforms)
 
     # -- checks ----------------------------------------------------------------
