@@ -69,6 +69,44 @@ def test_block_size_invariance(small_models, clip, mode, method):
     assert not np.array_equal(whole.angles, other.angles)
 
 
+@pytest.mark.parametrize("mode", ["map", "posterior"])
+def test_engines_agree_to_rounding(small_models, clip, mode):
+    """The numpy engine (the default) and the offline numba kernels give the same poses up to rounding."""
+    from bayeshead.models.composite import HAVE_NUMBA
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba not installed")
+    model = small_models["regression"]
+    x = clip.samples[:16000]
+    _, a = _run(model, x, mode=mode, rng=7, alpha=0.5, engine="numpy")
+    _, b = _run(model, x, mode=mode, rng=7, alpha=0.5, engine="numba")
+    assert np.array_equal(a.frames, b.frames)
+    np.testing.assert_allclose(a.angles, b.angles, rtol=0, atol=1e-9)
+
+
+def test_default_engine_never_imports_numba(small_models, clip, tmp_path):
+    """A process that loads a model and streams with the default engine does not load numba and LLVM
+    (about 100 MB of resident memory, the 200 MB target of the stream)."""
+    import subprocess
+    import sys
+
+    model_dir = tmp_path / "model"
+    small_models["regression"].save(model_dir)
+    code = (
+        "import sys, numpy as np\n"
+        "from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer\n"
+        "from bayeshead.live import HeadMotionStream\n"
+        f"m = HeadMotionSynthesizer.load({str(model_dir)!r})\n"
+        "s = HeadMotionStream(m, m.emotions_[0], sample_rate=16000, alpha=0.5, rng=0)\n"
+        "x = np.sin(np.arange(16000) * 2 * np.pi * 150 / 16000) * 0.3\n"
+        "n = sum(s.push(x[i : i + 160]).frames.size for i in range(0, x.size, 160)) + s.flush().frames.size\n"
+        "print(n, 'numba' in sys.modules, 'llvmlite' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True)
+    n, numba_loaded, llvm_loaded = out.stdout.split()
+    assert int(n) == 120 and numba_loaded == "False" and llvm_loaded == "False", out.stdout
+
+
 def test_frames_are_consecutive_and_sample_counted(small_models, clip):
     s, p = _run(small_models["regression"], clip.samples, sizes=[160], rng=0)
     n = int(round(clip.duration * MOTION_RATE))
@@ -259,7 +297,8 @@ def test_bad_inputs(small_models):
     for kw, name in ((dict(sample_rate=0), "sample_rate"), (dict(sample_rate=16000.5), "sample_rate"),
                      (dict(lookahead=-0.1), "lookahead"), (dict(lookahead=5.0), "lookahead"),
                      (dict(mode="best"), "mode"), (dict(gains=(1, -1, 1)), "gains"), (dict(alpha=-1.0), "alpha"),
-                     (dict(pitch_floor=300, pitch_ceiling=200), "pitch_ceiling"), (dict(sex="x"), "sex")):
+                     (dict(pitch_floor=300, pitch_ceiling=200), "pitch_ceiling"), (dict(sex="x"), "sex"),
+                     (dict(engine="torch"), "engine")):
         with pytest.raises(InputError, match=name):
             HeadMotionStream(model, e, **kw)
     with pytest.raises(InputError, match="emotion"):

@@ -395,3 +395,17 @@ def test_smooth_euler_uses_the_key_frames_only(rng):
     # and equals SQUAD of the key quaternions
     want = squad(euler_to_quat(z[kf]), kf, 101)
     assert np.max(quat_angle(euler_to_quat(smooth_euler(z)), want)) < 1e-12
+
+
+def test_squad_engines_agree_and_bad_engine(rng):
+    """engine="numpy" (never imports numba) and the compiled loop give the same curve to a few ulp."""
+    from bayeshead.synthesis.squad import _numba_kernel
+
+    keys = sign_continuous(euler_to_quat(rng.normal(0, 20, size=(2, 7, 3))), axis=-2)
+    kf = np.array([0, 10, 20, 30, 40, 50, 57])
+    a = squad(keys, kf, 58, engine="numpy")
+    if _numba_kernel() is not None:
+        np.testing.assert_allclose(squad(keys, kf, 58, engine="numba"), a, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(squad(keys, kf, 58), a, rtol=0, atol=1e-12)
+    with pytest.raises(InputError, match="engine"):
+        squad(keys, kf, 58, engine="gpu")

@@ -47,14 +47,16 @@ class FixedLagDecoder:
         Uniforms of the posterior path draws (one per frame).
     start : int
         Absolute 60 Hz frame of the first frame fed.
+    engine : {"numpy", "numba"}
+        The recursions: dense numpy, or the offline numba kernels.
     """
 
-    def __init__(self, model, emotion: str, lag: int, mode: str, rng, start: int):
+    def __init__(self, model, emotion: str, lag: int, mode: str, rng, start: int, *, engine: str = "numpy"):
         self.model, self.emotion, self.lag, self.mode, self.rng = model, emotion, int(lag), mode, rng
         self.comp = model.composite(emotion)
         self.args = self.comp._kernel_args()
         self.K, self.S = self.comp.n_clusters, self.comp.n_sub_states
-        self.numba = ck.HAVE_NUMBA
+        self.numba = engine == "numba" and ck.HAVE_NUMBA
         if not self.numba or mode == "posterior":
             self.log_start_flat, self.log_trans = self.comp.dense()
         self.regression = model.method != "paper"

@@ -32,9 +32,12 @@ class LiveTrajectory:
         Key-point spacing in 120 Hz frames.
     rng : Generator
         Source of the standard normals (one triple per 120 Hz frame).
+    engine : {"numpy", "numba"}
+        SQUAD engine (:func:`~bayeshead.synthesis.squad.squad`).
     """
 
-    def __init__(self, covariances, step: int, rng):
+    def __init__(self, covariances, step: int, rng, *, engine: str = "numpy"):
+        self.engine = engine
         self.chol = _check_covariances(covariances)
         self.step = int(step)
         self.rng = rng
@@ -88,7 +91,7 @@ class LiveTrajectory:
         if not frames and self.next_interval == last:  # only the last key is left
             z = self.keys[-1][1]
             frames.append(np.array([last]))
-            angles.append(_squad_euler(z[None], np.array([0]), 1, time_weighted=True))
+            angles.append(_squad_euler(z[None], np.array([0]), 1, time_weighted=True, engine=self.engine))
         self.keys = []
         return self._cat(frames, angles)
 
@@ -104,7 +107,7 @@ class LiveTrajectory:
         hi = min(i + 2, len(self.keys) - 1)
         kf = np.array([self.keys[j][0] for j in range(lo, hi + 1)])
         z = np.stack([self.keys[j][1] for j in range(lo, hi + 1)])
-        x = _squad_euler(z, kf - kf[0], int(kf[-1] - kf[0] + 1), time_weighted=True)
+        x = _squad_euler(z, kf - kf[0], int(kf[-1] - kf[0] + 1), time_weighted=True, engine=self.engine)
         f0, f1 = self.keys[i][0], self.keys[i + 1][0]
         if last:  # the final interval includes the last frame
             f1 += 1

@@ -44,6 +44,7 @@ from bayeshead.features.prosody import _positive_hz, _sex_range
 from bayeshead.live._decoder import FixedLagDecoder
 from bayeshead.live._prosody import DEFAULT_RANGE, DERIVATIVE_FRAMES, PRAAT_MARGIN_S, LiveProsody, _History, pooled_stats
 from bayeshead.live._trajectory import LiveTrajectory
+from bayeshead.models._composite_kernels import HAVE_NUMBA
 from bayeshead.synthesis._options import _check_alpha
 
 HOP_S = 0.01
@@ -135,12 +136,22 @@ class HeadMotionStream:
         Noise (one standard normal triple per 120 Hz frame, in frame order,
         as :meth:`HeadMotionSynthesizer.synthesize` draws it); the path and
         theta draws come from generators spawned from it.
+    engine : {"numpy", "numba"}, default "numpy"
+        Recursions of the decoder and SQUAD. A stream works one frame at a
+        time, where compiled loops gain little; "numpy" never imports numba
+        and LLVM, which keeps the process about 100 MB smaller. The two
+        engines agree to rounding (~1e-14 deg), not bit for bit.
     """
 
     def __init__(self, model, emotion, *, sample_rate: int = 16000, lookahead: float | None = None, mode: str = "map",
                  alpha: float | None = None, calibration=None, gains=None, pitch_floor=None, pitch_ceiling=None,
-                 sex=None, rng=None):
+                 sex=None, rng=None, engine: str = "numpy"):
         model._check_fitted()
+        if engine not in ("numpy", "numba"):
+            raise InputError(f"engine: expected 'numpy' or 'numba', got {engine!r}")
+        if engine == "numba" and not HAVE_NUMBA:
+            raise InputError("engine: 'numba' was requested but numba is not installed")
+        self.engine = engine
         self.model = model
         if isinstance(sample_rate, bool) or not isinstance(sample_rate, numbers.Integral) or sample_rate <= 0:
             raise InputError(f"sample_rate: expected a positive integer (Hz), got {sample_rate!r}")
@@ -196,7 +207,7 @@ class HeadMotionStream:
         w = int(getattr(getattr(self.model, "pose_regression_", None), "half_width", 0) or 0)
         self.z = _History(len(PROSODY_FEATURES), w + self.lag + 64)
         self.branches = [self._branch(self._emotion, 0, 0)]
-        self.traj = LiveTrajectory(self.model.covariances_, self.step, self.rng)
+        self.traj = LiveTrajectory(self.model.covariances_, self.step, self.rng, engine=self.engine)
         self.gain_schedule = [(0, 1, self.user_gains.copy())]
         self.center_sum = np.zeros(3)
         self.center_n = 0.0
@@ -206,7 +217,8 @@ class HeadMotionStream:
     def _branch(self, emotion: str, start: int, ramp: int) -> dict:
         alpha, gains = self._theta(emotion)
         return {"emotion": emotion, "start": start, "ramp": ramp, "alpha": alpha, "gains": gains,
-                "decoder": FixedLagDecoder(self.model, emotion, self.lag, self.mode, self.path_rng, start)}
+                "decoder": FixedLagDecoder(self.model, emotion, self.lag, self.mode, self.path_rng, start,
+                                           engine=self.engine)}
 
     def _theta(self, emotion: str):
         cal_alpha, cal_gains = None, np.ones(3)

@@ -345,7 +345,7 @@ def _numba_kernel():
     return _KERNEL[0]
 
 
-def squad(keys, key_frames, n_frames: int, *, time_weighted: bool = True) -> np.ndarray:
+def squad(keys, key_frames, n_frames: int, *, time_weighted: bool = True, engine: str = "auto") -> np.ndarray:
     """SQUAD interpolation of key-point rotations at every frame.
 
     Parameters
@@ -363,6 +363,9 @@ def squad(keys, key_frames, n_frames: int, *, time_weighted: bool = True) -> np.
         Scale the inner control points by the interval lengths (C1 in time
         for unequal intervals); identical to the unweighted formula of the
         paper when the key-points are equally spaced. See the module notes.
+    engine : {"auto", "numba", "numpy"}, default "auto"
+        The compiled loop when numba is installed ("auto"), or numpy
+        ("numpy" never imports numba: the live stream's memory).
 
     Returns
     -------
@@ -378,6 +381,8 @@ def squad(keys, key_frames, n_frames: int, *, time_weighted: bool = True) -> np.
     installation.
     """
     n_frames = _as_count(n_frames, "n_frames", 1)
+    if engine not in ("auto", "numba", "numpy"):
+        raise InputError(f"engine: expected 'auto', 'numba' or 'numpy', got {engine!r}")
     keys = np.asarray(keys, dtype=float)
     if keys.ndim < 2 or keys.shape[-1] != 4:
         raise InputError(f"keys: expected quaternions of shape (..., n, 4), scalar first, got shape {keys.shape}")
@@ -392,7 +397,9 @@ def squad(keys, key_frames, n_frames: int, *, time_weighted: bool = True) -> np.
         return q.reshape(batch + (1, 4))
 
     out = np.empty((n_batch, n_frames, 4))
-    kernel = _numba_kernel()
+    kernel = None if engine == "numpy" else _numba_kernel()
+    if kernel is None and engine == "numba":
+        raise InputError("engine: 'numba' was requested but numba is not installed")
     if kernel is not None:
         kernel(np.ascontiguousarray(q), kf, bool(time_weighted), out)
     else:
@@ -430,9 +437,11 @@ def smooth_euler(angles, *, step: int = DEFAULT_STEP, time_weighted: bool = True
     return _squad_euler(z[..., kf, :], kf, n_frames, time_weighted=time_weighted)
 
 
-def _squad_euler(key_angles: np.ndarray, kf: np.ndarray, n_frames: int, *, time_weighted: bool) -> np.ndarray:
+def _squad_euler(
+    key_angles: np.ndarray, kf: np.ndarray, n_frames: int, *, time_weighted: bool, engine: str = "auto"
+) -> np.ndarray:
     """Euler key-points ``(..., n, 3)`` in degrees -> SQUAD -> Euler angles ``(..., T, 3)``, unwrapped."""
-    quats = squad(euler_to_quat(key_angles), kf, n_frames, time_weighted=time_weighted)
+    quats = squad(euler_to_quat(key_angles), kf, n_frames, time_weighted=time_weighted, engine=engine)
     x = unwrap_degrees(quat_to_euler(quats), axis=-2)
     # Euler angles are defined modulo 360: start where the input starts.
     return x + 360.0 * np.round((key_angles[..., :1, :] - x[..., :1, :]) / 360.0)
