@@ -73,22 +73,44 @@ def _live(model, wav, emotion, lookahead):
     return Poses.concatenate(parts).angles
 
 
+GROUPS = ("held_out", "crema_d")
+"""Held-out sentences of the shipped corpus (the speaker the model was trained on), CREMA-D clips (unseen speakers)."""
+
+
+def _group(wav: Path) -> str:
+    return "crema_d" if "crema_d" in Path(wav).parts else "held_out"
+
+
 def quality(model, items) -> dict:
     from bayeshead.analysis.cca import first_canonical_correlation
     from bayeshead.analysis.statistics import per_sentence_statistics
 
     offline = [model.synthesize_wav(w, e, alpha=0.0, rng=0).angles for w, e in items]
     ref = {k: np.nanmean(v) for k, v in per_sentence_statistics(offline).items() if k != "n_frames"}
+    groups = np.array([_group(w) for w, _ in items])
     rows = []
     for la in LOOKAHEADS:
         live = [_live(model, w, e, la) for w, e in items]
-        cca = [first_canonical_correlation(a, b) for a, b in zip(live, offline)]
+        cca = np.array([first_canonical_correlation(a, b) for a, b in zip(live, offline)])
         st = {k: np.nanmean(v) for k, v in per_sentence_statistics(live).items() if k != "n_frames"}
         dev = {k: float((st[k] - ref[k]) / ref[k]) for k in ref}
-        rows.append({"lookahead_s": la, "cca_median": float(np.median(cca)), "cca_min": float(np.min(cca)),
-                     "table1_rel_dev": dev, "table1_max_abs_dev": float(max(abs(v) for v in dev.values()))})
-        print(f"  lookahead {la:4.2f} s  CCA median {rows[-1]['cca_median']:.3f}  min {rows[-1]['cca_min']:.3f}  "
-              f"Table I max |dev| {100 * rows[-1]['table1_max_abs_dev']:.1f} %", flush=True)
+        row = {"lookahead_s": la, "cca_median": float(np.median(cca)), "cca_min": float(np.min(cca)),
+               "table1_rel_dev": dev, "table1_max_abs_dev": float(max(abs(v) for v in dev.values()))}
+        for g in GROUPS:
+            v = cca[groups == g]
+            if v.size:
+                pick = np.flatnonzero(groups == g)
+                gref = {k: np.nanmean(x) for k, x in per_sentence_statistics([offline[i] for i in pick]).items() if k != "n_frames"}
+                gst = {k: np.nanmean(x) for k, x in per_sentence_statistics([live[i] for i in pick]).items() if k != "n_frames"}
+                gdev = {k: float((gst[k] - gref[k]) / gref[k]) for k in gref}
+                row[g] = {"n": int(v.size), "cca_median": float(np.median(v)), "cca_mean": float(np.mean(v)),
+                          "cca_min": float(np.min(v)), "table1_rel_dev": gdev,
+                          "table1_max_abs_dev": float(max(abs(x) for x in gdev.values()))}
+        rows.append(row)
+        per_group = "  ".join(f"{g} median {row[g]['cca_median']:.3f} mean {row[g]['cca_mean']:.3f} "
+                              f"Table I {100 * row[g]['table1_max_abs_dev']:.0f} %" for g in GROUPS if g in row)
+        print(f"  lookahead {la:4.2f} s  CCA median {row['cca_median']:.3f}  min {row['cca_min']:.3f}  ({per_group})  "
+              f"Table I max |dev| {100 * row['table1_max_abs_dev']:.1f} %", flush=True)
     return {"n_sentences": len(items), "rows": rows}
 
 
@@ -153,12 +175,15 @@ def figure(q: dict, path: Path) -> None:
 
     la = [r["lookahead_s"] for r in q["rows"]]
     fig, ax = plt.subplots(figsize=(5, 3.2))
-    ax.plot(la, [r["cca_median"] for r in q["rows"]], "o-", label="median")
-    ax.plot(la, [r["cca_min"] for r in q["rows"]], "s--", label="min")
+    ax.plot(la, [r["cca_median"] for r in q["rows"]], "o-", label="median, all")
+    ax.plot(la, [r["cca_min"] for r in q["rows"]], "s--", label="min, all")
+    for g, style in zip(GROUPS, ("^-", "v-")):
+        if all(g in r for r in q["rows"]):
+            ax.plot(la, [r[g]["cca_median"] for r in q["rows"]], style, label=f"median, {g.replace('_', ' ')}")
     ax.axhline(0.9, color="grey", lw=0.8)
     ax.set_xlabel("lookahead (s)")
     ax.set_ylabel("1st canonical correlation\nlive vs offline (alpha = 0)")
-    ax.legend()
+    ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
 
@@ -201,8 +226,8 @@ def main(argv=None) -> int:
                          capture_output=True, text=True, check=True)
     out["memory"] = json.loads(res.stdout.strip().splitlines()[-1])
     m = out["memory"]
-    print(f"memory: {secs / 60:.0f} min of audio, {m['frames']} frames, peak RSS {m['max_rss_bytes'] / 2**20:.0f} MB "
-          f"(after 60 s: {m['rss_after_60s_bytes'] / 2**20:.0f} MB)")
+    print(f"memory: {secs / 60:.0f} min of audio, {m['frames']} frames, peak RSS {m['max_rss_bytes'] / 1e6:.0f} MB "
+          f"(after 60 s: {m['rss_after_60s_bytes'] / 1e6:.0f} MB; target 200 MB)")
     args.output.mkdir(parents=True, exist_ok=True)
     (args.output / "live_results.json").write_text(json.dumps(out, indent=2))
     figure(out["quality"], args.output / "live_quality.png")

@@ -107,6 +107,26 @@ def test_default_engine_never_imports_numba(small_models, clip, tmp_path):
     assert int(n) == 120 and numba_loaded == "False" and llvm_loaded == "False", out.stdout
 
 
+def test_normalisation_starts_from_the_emotions_statistics(small_models):
+    """The running z-scores start at the stream's emotion's training statistics (F0 and energy levels
+    differ by emotion); a model without them starts at the speakers' pooled statistics."""
+    import copy
+
+    from bayeshead.live._prosody import PRIOR_FRAMES, pooled_stats
+
+    model = small_models["regression"]
+    for e in model.emotions_:
+        s = HeadMotionStream(model, e)
+        np.testing.assert_array_equal(s.prosody.mean, model.emotion_stats_[e].mean)
+        np.testing.assert_allclose(s.prosody.m2 / PRIOR_FRAMES, model.emotion_stats_[e].std ** 2, rtol=1e-12)
+    old = copy.copy(model)
+    old.emotion_stats_ = {}
+    s = HeadMotionStream(old, model.emotions_[0])
+    np.testing.assert_array_equal(s.prosody.mean, pooled_stats(model).mean)
+    means = np.stack([model.emotion_stats_[e].mean for e in model.emotions_])
+    assert np.ptp(means[:, 0]) > 1.0  # the emotions' F0 levels do differ in the shipped corpus (Hz)
+
+
 def test_frames_are_consecutive_and_sample_counted(small_models, clip):
     s, p = _run(small_models["regression"], clip.samples, sizes=[160], rng=0)
     n = int(round(clip.duration * MOTION_RATE))
@@ -130,16 +150,20 @@ def test_prosody_matches_offline_where_exact(small_models, clip):
     np.testing.assert_allclose(feats, prosody_features(feats[:, 0], feats[:, 1]), rtol=0, atol=1e-9)
 
 
-def test_f0_close_to_offline_in_voiced_speech(small_models, clip):
+@pytest.mark.parametrize("floor", [75.0, 40.0])
+def test_f0_close_to_offline_in_voiced_speech(small_models, clip, floor):
+    """Also with a floor whose analysis window needs more than PRAAT_WINDOW_S (the window grows)."""
     from bayeshead.features.prosody import extract_prosody
+    from bayeshead.live._prosody import PRAAT_WINDOW_S, min_praat_window
 
     model = small_models["regression"]
-    s = HeadMotionStream(model, _emotion(model), rng=0, pitch_floor=75, pitch_ceiling=500)
+    s = HeadMotionStream(model, _emotion(model), rng=0, pitch_floor=floor, pitch_ceiling=500)
+    assert s.prosody.praat_n >= min_praat_window(floor) * 16000 and s.prosody.praat_n >= round(PRAAT_WINDOW_S * 16000)
     s.prosody.log = []
     s.push(clip.samples)
     s.flush()
     f0 = np.concatenate(s.prosody.log)[:, 0]
-    off = extract_prosody(clip, pitch_floor=75, pitch_ceiling=500, n_frames=f0.size)
+    off = extract_prosody(clip, pitch_floor=floor, pitch_ceiling=500, n_frames=f0.size)
     err = np.abs(f0 - off.f0)[off.voiced]
     # frame-grid offsets between the windows and the whole file: ~1 Hz typical (see _prosody.PRAAT_MARGIN_S)
     assert np.median(err) < 3.0

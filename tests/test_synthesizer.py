@@ -71,6 +71,27 @@ def test_save_load_bit_identical(which, corpus, tmp_path, request):
         model.save(tmp_path / "m")
 
 
+def test_emotion_statistics_are_the_training_utterances_and_survive_saving(fitted, demo_split, tmp_path):
+    """emotion_stats_: mean and sd (ddof 0) of every raw prosody frame of the emotion's training utterances,
+    stored with the model; a folder without them (written before) loads with none, and refuses bad shapes."""
+    for e in fitted.emotions_:
+        x = np.concatenate([u.prosody for u in demo_split[1] if u.emotion == e])
+        st = fitted.emotion_stats_[e]
+        np.testing.assert_allclose(st.mean, x.mean(axis=0), rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(st.std, x.std(axis=0), rtol=1e-12, atol=1e-9)
+        assert st.n_frames == x.shape[0]
+    fitted.save(tmp_path / "m")
+    back = HeadMotionSynthesizer.load(tmp_path / "m")
+    for e in fitted.emotions_:
+        a, b = fitted.emotion_stats_[e], back.emotion_stats_[e]
+        assert a.mean.tobytes() == b.mean.tobytes() and a.std.tobytes() == b.std.tobytes() and a.n_frames == b.n_frames
+    meta, arrays = fitted.to_arrays()
+    older = {k: v for k, v in arrays.items() if not k.startswith("emotion_")}
+    assert HeadMotionSynthesizer.from_arrays(meta, older).emotion_stats_ == {}
+    with pytest.raises(FileFormatError, match="emotion statistics have shapes"):
+        HeadMotionSynthesizer.from_arrays(meta, {**arrays, "emotion_mean": arrays["emotion_mean"][:1]})
+
+
 def test_model_from_another_version_is_refused(fitted, tmp_path):
     fitted.save(tmp_path / "m")
     meta = json.loads((tmp_path / "m" / "model.json").read_text())

@@ -20,8 +20,9 @@ audio was cut into blocks. Differences from
 - Derivatives: ``numpy.gradient`` twice as :func:`prosody_features`: central,
   so a frame is final two frames (33 ms) after its raw values.
 - Normalisation: running mean and variance over the final frames, started
-  from the model's pooled training statistics with weight
-  :data:`PRIOR_FRAMES`; offline uses the utterance's own statistics.
+  from the training statistics of the stream's emotion (:func:`start_stats`)
+  with weight :data:`PRIOR_FRAMES`; offline uses the utterance's own
+  statistics.
 """
 from __future__ import annotations
 
@@ -34,19 +35,37 @@ from bayeshead.features.derivatives import prosody_features
 from bayeshead.features.normalize import CONSTANT_RTOL, ProsodyStats
 from bayeshead.features.prosody import ENERGY_FLOOR_DB, ENERGY_WINDOW_S, PERIODS_PER_WINDOW, SMOOTH_BANDWIDTH_HZ
 
-PRAAT_WINDOW_S = 0.15
-"""Audio analysed by each Praat run (s). On 16 held-out sentences (benchmarks/bench_live.py) 0.2, 0.15 and
-0.12 s agree equally with the offline output (median CCA 0.832 / 0.830 / 0.831); 0.15 s costs 20 % less
-than 0.2 s and keeps more context before the margin than 0.12 s."""
+PRAAT_WINDOW_S = 0.08
+"""Audio analysed by each Praat run (s), at least :data:`PRAAT_WINDOW_PERIODS` periods of the pitch floor and
+:func:`min_praat_window`. Median CCA of the live with the offline output on 16 held-out sentences
+(benchmarks/bench_live.py, default lookahead, floor 75 Hz): 0.830 / 0.831 / 0.834 / 0.844 / 0.846 for
+0.15 / 0.12 / 0.1 / 0.08 / 0.07 s, and 0.677 at 0.06 s (below the minimum, 0.068 s at 75 Hz). Praat's cost
+grows with the frames analysed: 0.08 s costs about half of 0.15 s."""
+PRAAT_WINDOW_PERIODS = 6.0
+"""Periods of the pitch floor in a Praat window (0.08 s at 75 Hz): with a lower floor a shorter window leaves
+Praat's path finder too few frames (median F0 error 22 Hz at 40 Hz in 0.09 s)."""
 PRAAT_MARGIN_S = 0.04
 """A 60 Hz frame's F0 is final this long before the window's right edge (measured on CREMA-D:
 median error vs the whole-file analysis 1.2 Hz at 40 ms, 1.6 Hz at 30 ms, 4 Hz at 20 ms)."""
 DEFAULT_RANGE = (75.0, 500.0)
 """Pitch floor and ceiling (Hz) when neither a range nor ``sex`` is given."""
 PRIOR_FRAMES = 300
-"""Weight (60 Hz frames, 5 s) of the model's pooled statistics in the running normalisation."""
+"""Weight (60 Hz frames, 5 s) of the starting statistics (:func:`start_stats`) in the running normalisation."""
 DERIVATIVE_FRAMES = 2
 """Lookahead of the second derivative (``numpy.gradient`` of ``numpy.gradient``)."""
+
+
+def min_praat_window(floor: float) -> float:
+    """Shortest Praat window (s) in which the frame :data:`PRAAT_MARGIN_S` before the right edge has its
+    whole analysis window (``PERIODS_PER_WINDOW`` periods of the pitch floor) plus one 120 Hz frame."""
+    return PERIODS_PER_WINDOW / (2.0 * floor) + PRAAT_MARGIN_S + 1.0 / (2 * PROSODY_RATE)
+
+
+def start_stats(model, emotion: str) -> ProsodyStats:
+    """Where the running normalisation starts: the emotion's training statistics (F0 and energy levels
+    differ between emotions), or the speakers' pooled ones for a model folder that does not store them."""
+    stats = getattr(model, "emotion_stats_", {}).get(emotion)
+    return pooled_stats(model) if stats is None else stats
 
 
 def pooled_stats(model) -> ProsodyStats:
@@ -100,8 +119,9 @@ class LiveProsody:
         self.sr = int(sample_rate)
         self.floor, self.ceiling = float(floor), float(ceiling)
         self.width = max(1, int(round(ENERGY_WINDOW_S * self.sr)))
-        self.praat_n = int(round(PRAAT_WINDOW_S * self.sr))
         self.min_praat = int(math.ceil((PERIODS_PER_WINDOW / self.floor + 2.0 / (2 * PROSODY_RATE)) * self.sr))
+        self.praat_n = max(int(round(max(PRAAT_WINDOW_S, PRAAT_WINDOW_PERIODS / self.floor) * self.sr)),
+                           int(math.ceil(min_praat_window(self.floor) * self.sr)), self.min_praat)
         self.default_f0 = float(default_f0)
         self.prior = prior
         self.log = None  # a list to collect the (unnormalised) features, for tests and diagnostics

@@ -42,7 +42,7 @@ from bayeshead.bayes.sampler import MODES
 from bayeshead.data.corpus import MOTION_RATE, PROSODY_FEATURES, PROSODY_RATE
 from bayeshead.features.prosody import _positive_hz, _sex_range
 from bayeshead.live._decoder import FixedLagDecoder
-from bayeshead.live._prosody import DEFAULT_RANGE, DERIVATIVE_FRAMES, PRAAT_MARGIN_S, LiveProsody, _History, pooled_stats
+from bayeshead.live._prosody import DEFAULT_RANGE, DERIVATIVE_FRAMES, PRAAT_MARGIN_S, LiveProsody, _History, start_stats
 from bayeshead.live._trajectory import LiveTrajectory
 from bayeshead.models._composite_kernels import HAVE_NUMBA
 from bayeshead.synthesis._options import _check_alpha
@@ -176,11 +176,11 @@ class HeadMotionStream:
         self.user_gains = np.ones(3) if gains is None else _check_gains(gains)
         self.rng = as_generator(rng)
         self.path_rng, self.theta_rng = self.rng.spawn(2)
-        prior = pooled_stats(model)
+        self._emotion = model._emotion(emotion)
+        prior = start_stats(model, self._emotion)
         self.prosody = LiveProsody(self.sample_rate, floor, ceiling, prior, float(prior.mean[PROSODY_FEATURES.index("f0")]))
         self.trajectory_step = self.step
         self._warned_clip = False
-        self._emotion = model._emotion(emotion)
         self.record = None  # a list to collect (raw features) for diagnostics
         self.reset()
 

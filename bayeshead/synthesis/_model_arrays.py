@@ -30,6 +30,10 @@ def model_to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
     arrays["speaker_std"] = np.stack([self.speaker_stats_[s].std for s in speakers])
     arrays["speaker_n_frames"] = np.array([self.speaker_stats_[s].n_frames for s in speakers], dtype=np.int64)
     # per emotion, in the order of meta["emotions"]; NaN: not recorded
+    if self.emotion_stats_:
+        arrays["emotion_mean"] = np.stack([self.emotion_stats_[e].mean for e in self.emotions_])
+        arrays["emotion_std"] = np.stack([self.emotion_stats_[e].std for e in self.emotions_])
+        arrays["emotion_n_frames"] = np.array([self.emotion_stats_[e].n_frames for e in self.emotions_], dtype=np.int64)
     arrays["insertion"] = np.array([self.insertion_[e] for e in self.emotions_], dtype=np.float64)
     for name in ("segment_rate", "decoded_segment_rate"):
         rates = getattr(self, name + "_")
@@ -79,6 +83,18 @@ def model_from_arrays(cls, meta: dict, arrays: dict):
         }
         self.emotions_ = tuple(normalize_emotion(e) for e in meta["emotions"])
         self.train_ids_ = tuple(str(x) for x in meta["train_ids"])
+        # absent from folders written before they were stored: the live stream then starts from the speakers'
+        self.emotion_stats_ = {}
+        if "emotion_mean" in arrays:
+            em, es, en = arrays["emotion_mean"], arrays["emotion_std"], arrays["emotion_n_frames"]
+            if np.shape(em) != (len(self.emotions_), len(PROSODY_FEATURES)) or np.shape(es) != np.shape(em) or (
+                np.shape(en) != (len(self.emotions_),)
+            ):
+                raise ValueError(f"emotion statistics have shapes {np.shape(em)}, {np.shape(es)}, {np.shape(en)}")
+            self.emotion_stats_ = {
+                e: ProsodyStats(np.asarray(em[i], dtype=np.float64), np.asarray(es[i], dtype=np.float64), int(en[i]))
+                for i, e in enumerate(self.emotions_)
+            }
         n_e = len(self.emotions_)
         per_emotion = {}
         for name in ("insertion", "segment_rate", "decoded_segment_rate"):

@@ -197,6 +197,10 @@ class HeadMotionSynthesizer:
     pose_regression_ : PoseRegression
         ``method="regression"`` only.
     speaker_stats_ : dict[str, ProsodyStats]
+    emotion_stats_ : dict[str, ProsodyStats]
+        Raw prosody statistics of each emotion's training utterances (all
+        speakers): where the live stream's running normalisation starts.
+        Empty for model folders written before they were stored.
     emotions_ : tuple of str
     train_ids_ : tuple of str
         Utterances the model was fitted on (evaluation uses the others).
@@ -315,6 +319,7 @@ class HeadMotionSynthesizer:
         self.speaker_stats_ = {
             spk: prosody_stats([u.prosody for u in corpus if u.speaker == spk]) for spk in corpus.speakers
         }
+        self.emotion_stats_ = {e: prosody_stats([u.prosody for u in corpus if u.emotion == e]) for e in corpus.emotions}
         prosody, segs, emos = [], [], []
         for u in corpus:
             seg = self._segment(u)
