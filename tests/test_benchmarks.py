@@ -118,3 +118,20 @@ def test_best_of_keeps_warmup_apart(common):
     t = common.best_of(lambda: calls.append(1), repeats=4, warmup=2)
     assert len(calls) == 6 and len(t.times) == 4 and len(t.warmup) == 2
     assert t.best == min(t.times)
+
+
+def test_ceiling_rerenders_the_corpus_and_orders_its_variants():
+    """benchmarks/ceiling.py: the held-out recordings re-render bit for bit (checked inside, a
+    RuntimeError otherwise), and the 3-angle ceiling's first canonical correlation is at least its
+    pitch angle's alone (a CCA with more columns cannot be lower)."""
+    sys.path.insert(0, str(BENCH))
+    try:
+        import ceiling
+    finally:
+        sys.path.remove(str(BENCH))
+    res = ceiling.measure(seed=2007, n_sentences=16)
+    assert set(res) == {"neutral", "sadness", "happiness", "anger"}
+    for r in res.values():
+        assert r["n"] >= 2
+        assert r["ceiling"] >= r["pitch_only"] - 1e-12
+        assert all(0.0 <= r[k] <= 1.0 + 1e-12 for k in (*ceiling.VARIANTS, "other_recording"))

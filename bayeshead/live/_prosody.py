@@ -37,7 +37,7 @@ from bayeshead.features.prosody import ENERGY_FLOOR_DB, ENERGY_WINDOW_S, PERIODS
 
 PRAAT_WINDOW_S = 0.08
 """Audio analysed by each Praat run (s), at least :data:`PRAAT_WINDOW_PERIODS` periods of the pitch floor and
-:func:`min_praat_window`. Median CCA of the live with the offline output on 16 held-out sentences
+:func:`min_praat_window`. Median CCA of the live with the offline output on 16 sentences
 (benchmarks/bench_live.py, default lookahead, floor 75 Hz): 0.830 / 0.831 / 0.834 / 0.844 / 0.846 for
 0.15 / 0.12 / 0.1 / 0.08 / 0.07 s, and 0.677 at 0.06 s (below the minimum, 0.068 s at 75 Hz). Praat's cost
 grows with the frames analysed: 0.08 s costs about half of 0.15 s."""

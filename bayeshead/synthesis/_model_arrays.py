@@ -83,7 +83,7 @@ def model_from_arrays(cls, meta: dict, arrays: dict):
         }
         self.emotions_ = tuple(normalize_emotion(e) for e in meta["emotions"])
         self.train_ids_ = tuple(str(x) for x in meta["train_ids"])
-        # absent from folders written before they were stored: the live stream then starts from the speakers'
+        # absent from folders written before they were stored (the live stream then starts from the speakers' stats)
         self.emotion_stats_ = {}
         if "emotion_mean" in arrays:
             em, es, en = arrays["emotion_mean"], arrays["emotion_std"], arrays["emotion_n_frames"]
