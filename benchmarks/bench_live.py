@@ -177,9 +177,9 @@ def figure(q: dict, path: Path) -> None:
     fig, ax = plt.subplots(figsize=(5, 3.2))
     ax.plot(la, [r["cca_median"] for r in q["rows"]], "o-", label="median, all")
     ax.plot(la, [r["cca_min"] for r in q["rows"]], "s--", label="min, all")
-    for g, style in zip(GROUPS, ("^-", "v-")):
+    for g, style, name in zip(GROUPS, ("^-", "v-"), ("held-out sentences", "CREMA-D (unseen speakers)")):
         if all(g in r for r in q["rows"]):
-            ax.plot(la, [r[g]["cca_median"] for r in q["rows"]], style, label=f"median, {g.replace('_', ' ')}")
+            ax.plot(la, [r[g]["cca_median"] for r in q["rows"]], style, label=f"median, {name}")
     ax.axhline(0.9, color="grey", lw=0.8)
     ax.set_xlabel("lookahead (s)")
     ax.set_ylabel("1st canonical correlation\nlive vs offline (alpha = 0)")
