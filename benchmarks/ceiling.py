@@ -16,6 +16,8 @@ phrase targets), the best a predictor could know. Its first canonical
 correlation with the recording is a ceiling for the ``cca`` metric of
 ``bayeshead evaluate``; ablations show where the predictable part lies:
 
+- ``no_accent_lean``: without the yaw and roll of the accents (the side the
+  head leans to at every accent, one per sentence);
 - ``no_phrase``: without the phrase targets (held per phrase, sides
   alternating between phrases from a random first side);
 - ``no_loudness``: without the loudness drive;
@@ -33,7 +35,7 @@ import sys
 
 import numpy as np
 
-VARIANTS = ("ceiling", "no_phrase", "no_loudness", "pitch_only")
+VARIANTS = ("ceiling", "no_accent_lean", "no_phrase", "no_loudness", "pitch_only")
 
 
 @contextlib.contextmanager
@@ -85,6 +87,7 @@ def measure(seed: int = 2007, n_sentences: int = 40) -> dict:
         known = dataclasses.replace(par, nod_jitter=0.0, gesture_gain=(0.0, 0.0, 0.0), drift_sd=(0.0, 0.0, 0.0))
         variants = {
             "ceiling": known,
+            "no_accent_lean": dataclasses.replace(known, accent_gain=(par.accent_gain[0], 0.0, 0.0)),
             "no_phrase": dataclasses.replace(known, phrase_gain=(0.0, 0.0, 0.0)),
             "no_loudness": dataclasses.replace(known, energy_gain=(0.0, 0.0, 0.0)),
         }
