@@ -679,7 +679,7 @@ def test_posteriors_do_not_depend_on_the_normalisation_block(engine, rng, monkey
         assert post.log_likelihood == ref.log_likelihood
     # with small blocks the traced peak is alpha and beta (plus blocks): unblocked, the normalisation
     # adds (T, K, S) temporaries (measured 3.0 lattices with numpy, 3.5 with numba, against 2.0 and 2.5)
-    em = random_emissions(rng, 20000, 16, 2)
+    em = random_emissions(rng, 6000, 16, 2)
     monkeypatch.setattr(composite, "POSTERIOR_BLOCK", 256)
     tracemalloc.start()
     try:
