@@ -144,6 +144,7 @@ def test_arrays_round_trip_through_npz_without_pickle(data, fitted):
         (lambda a: a.update(lam_global=np.array(-1.0)), "lam_global"),
         (lambda a: a.update(emotion_codes=np.array([0, 9])), "emotion codes"),
         (lambda a: a.update(intercept=np.full_like(a["intercept"], np.nan)), "finite"),
+        (lambda a: a.update(cluster_shrink=np.array(2.0)), "cluster_shrink"),
     ],
 )
 def test_bad_arrays_are_refused(fitted, edit, match):
@@ -161,6 +162,9 @@ def test_bad_arrays_are_refused(fitted, edit, match):
         ({"lam_global": 0.0}, r"lam_global: expected a finite ridge penalty > 0, got 0\.0"),
         ({"lam_cluster": np.inf}, "lam_cluster"),
         ({"min_frames": 0}, "min_frames"),
+        ({"cluster_shrink": 1.5}, r"cluster_shrink: expected a number in \[0, 1\], got 1\.5"),
+        ({"cluster_shrink": -0.1}, "cluster_shrink"),
+        ({"cluster_shrink": True}, "cluster_shrink"),
     ],
 )
 def test_bad_settings(data, kwargs, match):
@@ -204,3 +208,28 @@ def test_block_wise_prediction_equals_the_whole(fitted, monkeypatch):
     np.testing.assert_allclose(fitted.predict_weighted(z, "anger", weights), whole_mean, rtol=0, atol=1e-12)
     with pytest.raises(InputError, match="weights: expected shape"):
         fitted.predict_weighted(z, "anger", weights[:-1])
+
+
+@pytest.mark.parametrize("s", [0.0, 0.3, 1.0])
+def test_cluster_shrink_scales_the_corrections(data, fitted, s):
+    """cluster_shrink s: b_k -> a + s (b_k - a) and D_k -> s D_k for the clusters with their own map (1: as
+    fitted, bit for bit; 0: the pooled map alone); pooled clusters unchanged; survives to_arrays/from_arrays;
+    arrays without the setting (written before it existed) load with 1."""
+    shrunk = PoseRegression(half_width=2, lam_global=10.0, lam_cluster=50.0, min_frames=30, cluster_shrink=s).fit(
+        *data, n_clusters=K
+    )
+    a = fitted.intercept_[:, None, :]
+    np.testing.assert_allclose(shrunk.cluster_coef_, s * fitted.cluster_coef_, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(shrunk.cluster_intercept_ - a, s * (fitted.cluster_intercept_ - a), rtol=1e-12, atol=1e-12)
+    assert np.array_equal(shrunk.pooled_, fitted.pooled_) and fitted.pooled_.any()
+    if s == 1.0:
+        assert shrunk.cluster_intercept_.tobytes() == fitted.cluster_intercept_.tobytes()
+    if s == 0.0:
+        z = data[0][0]
+        per = shrunk.predict(z, "neutral")
+        pooled = stack_window(z, 2) @ shrunk.coef_[0].T + shrunk.intercept_[0]
+        np.testing.assert_allclose(per, np.broadcast_to(pooled[:, None], per.shape), rtol=1e-12, atol=1e-12)
+    back = PoseRegression.from_arrays(shrunk.to_arrays())
+    assert back.cluster_shrink == s
+    older = {k: v for k, v in fitted.to_arrays().items() if k != "cluster_shrink"}
+    assert PoseRegression.from_arrays(older).cluster_shrink == 1.0

@@ -112,6 +112,8 @@ def test_model_from_another_version_is_refused(fitted, tmp_path):
     ("insertion", "sometimes", "settings.insertion: expected 'auto'"),
     ("window", 3, "do not describe the pose regression arrays"),
     ("lam_cluster", 1.0, "do not describe the pose regression arrays"),
+    ("cluster_shrink", 0.5, "do not describe the pose regression arrays"),
+    ("cluster_shrink", 2.0, "settings.cluster_shrink: expected a number in"),
 ])
 def test_hand_edited_settings_are_refused_on_load(fitted, key, value, match):
     meta, arrays = fitted.to_arrays()
@@ -140,7 +142,8 @@ def test_a_model_saved_before_the_methods_loads_as_the_paper_method(paper, corpu
     from bayeshead.models.store import write_model_dir
 
     meta, arrays = paper.to_arrays()
-    for name in ("method", "insertion", "key_step", "window", "lam_global", "lam_cluster", "min_cluster_frames"):
+    for name in ("method", "insertion", "key_step", "window", "lam_global", "lam_cluster", "min_cluster_frames",
+                 "cluster_shrink"):
         del meta["settings"][name]
     arrays = {k: v for k, v in arrays.items() if k not in ("insertion", "segment_rate", "decoded_segment_rate")}
     (tmp_path / "old").mkdir()

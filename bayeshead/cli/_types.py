@@ -82,6 +82,13 @@ def fraction(text: str) -> float:
     return value
 
 
+def unit_interval(text: str) -> float:
+    value = _number(text, float)
+    if not 0 <= value <= 1:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text}")
+    return value
+
+
 def unit_interval_open_right(text: str) -> float:
     value = _number(text, float)
     if not 0 <= value < 1:

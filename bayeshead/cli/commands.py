@@ -205,6 +205,7 @@ def cmd_fit(args) -> int:
         n_mixtures=args.mixtures,
         covariance_type=args.covariance,
         alpha=args.alpha,
+        cluster_shrink=args.cluster_shrink,
         rng=args.seed,
     )
     options = {"n_clusters": "--clusters", "n_states": "--states", "n_mixtures": "--mixtures", "alpha": "--alpha"}
@@ -573,6 +574,11 @@ def register(sub) -> None:
     p.add_argument("--mixtures", type=T.bounded_int(1, 16), default=2, metavar="M", help="Gaussians per state (default 2)")
     p.add_argument("--covariance", choices=("full", "diag"), default="full", help="emission covariance (default full)")
     p.add_argument("--alpha", type=T.nonneg_float, default=0.5, help="default noise attenuation (default 0.5)")
+    p.add_argument(
+        "--cluster-shrink", type=T.unit_interval, default=1.0, metavar="S",
+        help="regression method: scale of the per-cluster corrections of the pose regression toward its pooled "
+        "map, in [0, 1] (0: the pooled map alone; default 1)",
+    )
     p.add_argument(
         "--test-fraction", type=T.unit_interval_open_right, default=0.25, metavar="F",
         help="fraction of sentences held out for evaluate (default 0.25; 0 trains on everything)",

@@ -128,6 +128,10 @@ class PoseRegression:
         Ridge penalty of the per-cluster corrections ``D_k`` (shrinkage toward ``A``).
     min_frames : int, default 60
         Fewer frames of a cluster for an emotion (1 s at 60 Hz) -> the pooled model.
+    cluster_shrink : float in [0, 1], default 1
+        Scale of the fitted cluster corrections: ``b_k`` becomes
+        ``a + s (b_k - a)`` and ``D_k`` becomes ``s D_k``. 0 is the pooled map
+        alone, 1 the corrections as fitted.
 
     Attributes
     ----------
@@ -150,11 +154,13 @@ class PoseRegression:
 
     _ARRAY_FIELDS = ("coef", "intercept", "cluster_coef", "cluster_intercept", "n_frames", "pooled")
 
-    def __init__(self, *, half_width: int = 15, lam_global: float = 10.0, lam_cluster: float = 3000.0, min_frames: int = 60):
+    def __init__(self, *, half_width: int = 15, lam_global: float = 10.0, lam_cluster: float = 3000.0, min_frames: int = 60,
+                 cluster_shrink: float = 1.0):
         self.half_width = half_width
         self.lam_global = lam_global
         self.lam_cluster = lam_cluster
         self.min_frames = min_frames
+        self.cluster_shrink = cluster_shrink
 
     def _check_settings(self) -> None:
         _check_int(self.half_width, "half_width", 0)
@@ -163,6 +169,9 @@ class PoseRegression:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not np.isfinite(v) or v <= 0:
                 raise InputError(f"{name}: expected a finite ridge penalty > 0, got {v!r}")
+        v = self.cluster_shrink
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0.0 <= v <= 1.0:
+            raise InputError(f"cluster_shrink: expected a number in [0, 1], got {v!r}")
 
     @property
     def n_window_features(self) -> int:
@@ -232,6 +241,12 @@ class PoseRegression:
                 sel = L == k
                 self.cluster_coef_[j, k], self.cluster_intercept_[j, k] = _ridge(X[sel], residual[sel], float(self.lam_cluster))
                 self.pooled_[j, k] = False
+        s = float(self.cluster_shrink)
+        if s != 1.0:
+            own = ~self.pooled_
+            a = np.broadcast_to(self.intercept_[:, None, :], self.cluster_intercept_.shape)
+            self.cluster_intercept_[own] = a[own] + s * (self.cluster_intercept_[own] - a[own])
+            self.cluster_coef_ *= s
         return self
 
     # ------------------------------------------------------------- predict
@@ -327,6 +342,7 @@ class PoseRegression:
         out["min_frames"] = np.array(int(self.min_frames), dtype=np.int64)
         out["lam_global"] = np.array(float(self.lam_global))
         out["lam_cluster"] = np.array(float(self.lam_cluster))
+        out["cluster_shrink"] = np.array(float(self.cluster_shrink))
         out["n_features"] = np.array(int(self.n_features_), dtype=np.int64)
         return out
 
@@ -341,6 +357,11 @@ class PoseRegression:
         except ValueError:
             raise FileFormatError("pose regression arrays: settings must be scalars") from None
         n_features = settings.pop("n_features")
+        if "cluster_shrink" in arrays:  # absent from arrays written before the setting existed: 1
+            try:
+                settings["cluster_shrink"] = np.asarray(arrays["cluster_shrink"]).item()
+            except ValueError:
+                raise FileFormatError("pose regression arrays: settings must be scalars") from None
         self = cls(**settings)
         try:
             self._check_settings()

@@ -131,12 +131,12 @@ def model_from_arrays(cls, meta: dict, arrays: dict):
     if self.method == "regression":
         reg = PoseRegression.from_arrays({k[5:]: v for k, v in arrays.items() if k.startswith("pose_")})
         wanted = (self.window, float(self.lam_global), float(self.lam_cluster), self.min_cluster_frames,
-                  self.emotions_, self.n_clusters, len(PROSODY_FEATURES))
-        found = (reg.half_width, reg.lam_global, reg.lam_cluster, reg.min_frames, reg.emotions_, reg.n_clusters_,
-                 reg.n_features_)
+                  float(self.cluster_shrink), self.emotions_, self.n_clusters, len(PROSODY_FEATURES))
+        found = (reg.half_width, reg.lam_global, reg.lam_cluster, reg.min_frames, float(reg.cluster_shrink), reg.emotions_,
+                 reg.n_clusters_, reg.n_features_)
         if wanted != found:
             raise FileFormatError(
-                "model.json: settings (window, lam_global, lam_cluster, min_cluster_frames, emotions, n_clusters, "
+                "model.json: settings (window, lam_global, lam_cluster, min_cluster_frames, cluster_shrink, emotions, n_clusters, "
                 f"features) {wanted} do not describe the pose regression arrays {found}"
             )
         self.pose_regression_ = reg

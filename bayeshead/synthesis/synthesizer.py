@@ -170,6 +170,10 @@ class HeadMotionSynthesizer:
     min_cluster_frames : int
         ``method="regression"``: fewer frames of a cluster for an emotion ->
         that cluster uses the pooled map.
+    cluster_shrink : float in [0, 1], default 1
+        ``method="regression"``: scale of the per-cluster corrections toward
+        the pooled map (0: the pooled map alone; see
+        :class:`~bayeshead.models.pose_regression.PoseRegression`).
     pseudo_count : float
         Dirichlet pseudo-count of the bigram estimates.
     max_iter, tol : int, float
@@ -222,6 +226,7 @@ class HeadMotionSynthesizer:
         lam_global: float = 10.0,
         lam_cluster: float = 3000.0,
         min_cluster_frames: int = 60,
+        cluster_shrink: float = 1.0,
         pseudo_count: float = 0.5,
         max_iter: int = 100,
         tol: float = 1e-4,
@@ -241,6 +246,7 @@ class HeadMotionSynthesizer:
         self.lam_global = lam_global
         self.lam_cluster = lam_cluster
         self.min_cluster_frames = min_cluster_frames
+        self.cluster_shrink = cluster_shrink
         self.pseudo_count = pseudo_count
         self.max_iter = max_iter
         self.tol = tol
@@ -269,6 +275,8 @@ class HeadMotionSynthesizer:
                 raise InputError(f"{name}: expected a finite ridge penalty > 0, got {value!r}")
         if not _is_int(self.min_cluster_frames, 1):
             raise InputError(f"min_cluster_frames: expected an integer >= 1 (60 Hz frames), got {self.min_cluster_frames!r}")
+        if not (_is_real(self.cluster_shrink) and 0.0 <= self.cluster_shrink <= 1.0):
+            raise InputError(f"cluster_shrink: expected a number in [0, 1], got {self.cluster_shrink!r}")
 
     def _method_insertion(self):
         """``insertion`` with None resolved: "auto" or a float."""
@@ -350,7 +358,7 @@ class HeadMotionSynthesizer:
             say(f"pose regression: +-{self.window} prosody frames -> pose, per emotion and cluster")
             self.pose_regression_ = PoseRegression(
                 half_width=self.window, lam_global=self.lam_global, lam_cluster=self.lam_cluster,
-                min_frames=self.min_cluster_frames,
+                min_frames=self.min_cluster_frames, cluster_shrink=self.cluster_shrink,
             ).fit(
                 prosody,
                 [motion_at_prosody_rate(u.motion)[: seg.n_frames] for u, seg in zip(corpus, segs)],
@@ -640,6 +648,7 @@ class HeadMotionSynthesizer:
             "lam_global": float(self.lam_global),
             "lam_cluster": float(self.lam_cluster),
             "min_cluster_frames": int(self.min_cluster_frames),
+            "cluster_shrink": float(self.cluster_shrink),
             "pseudo_count": float(self.pseudo_count),
             "max_iter": int(self.max_iter),
             "tol": float(self.tol),
