@@ -29,11 +29,12 @@ def model_to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
     arrays["speaker_mean"] = np.stack([self.speaker_stats_[s].mean for s in speakers])
     arrays["speaker_std"] = np.stack([self.speaker_stats_[s].std for s in speakers])
     arrays["speaker_n_frames"] = np.array([self.speaker_stats_[s].n_frames for s in speakers], dtype=np.int64)
-    # per emotion, in the order of meta["emotions"]; NaN: not recorded
+    # raw prosody statistics per emotion (the live stream's start), in the order of meta["emotions"]
     if self.emotion_stats_:
         arrays["emotion_mean"] = np.stack([self.emotion_stats_[e].mean for e in self.emotions_])
         arrays["emotion_std"] = np.stack([self.emotion_stats_[e].std for e in self.emotions_])
         arrays["emotion_n_frames"] = np.array([self.emotion_stats_[e].n_frames for e in self.emotions_], dtype=np.int64)
+    # per emotion, in the order of meta["emotions"]; NaN: not recorded
     arrays["insertion"] = np.array([self.insertion_[e] for e in self.emotions_], dtype=np.float64)
     for name in ("segment_rate", "decoded_segment_rate"):
         rates = getattr(self, name + "_")
