@@ -54,6 +54,10 @@ def float_in(lo: float, hi: float, *, number: str, quantity: str, unit: str = ""
     return check
 
 
+unit_interval = float_in(0.0, 1.0, number="a number", quantity="a number")
+"""A number in [0, 1]."""
+
+
 def seed(text: str) -> int:
     value = _number(text, int)
     if value < 0:
@@ -79,13 +83,6 @@ def fraction(text: str) -> float:
     value = _number(text, float)
     if not 0 < value < 1:
         raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text}")
-    return value
-
-
-def unit_interval(text: str) -> float:
-    value = _number(text, float)
-    if not 0 <= value <= 1:
-        raise argparse.ArgumentTypeError(f"expected a number in [0, 1], got {text}")
     return value
 
 

@@ -44,7 +44,7 @@ from bayeshead.features.prosody import _positive_hz, _sex_range
 from bayeshead.live._decoder import FixedLagDecoder
 from bayeshead.live._prosody import DEFAULT_RANGE, DERIVATIVE_FRAMES, PRAAT_MARGIN_S, LiveProsody, _History, start_stats
 from bayeshead.live._trajectory import LiveTrajectory
-from bayeshead.models._composite_kernels import HAVE_NUMBA
+from bayeshead.models._composite_kernels import use_numba
 from bayeshead.synthesis._options import _check_alpha
 
 HOP_S = 0.01
@@ -149,8 +149,7 @@ class HeadMotionStream:
         model._check_fitted()
         if engine not in ("numpy", "numba"):
             raise InputError(f"engine: expected 'numpy' or 'numba', got {engine!r}")
-        if engine == "numba" and not HAVE_NUMBA:
-            raise InputError("engine: 'numba' was requested but numba is not installed")
+        use_numba(engine)  # InputError when numba is asked for and not installed
         self.engine = engine
         self.model = model
         if isinstance(sample_rate, bool) or not isinstance(sample_rate, numbers.Integral) or sample_rate <= 0:

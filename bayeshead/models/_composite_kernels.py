@@ -22,10 +22,25 @@ import importlib.util
 
 import numpy as np
 
+from bayeshead._errors import InputError
+
 # numba speeds up the time loops; without it the numpy engine is used. Only
 # looked up here: importing numba (and LLVM) waits for the first numba kernel.
 HAVE_NUMBA = importlib.util.find_spec("numba") is not None
 """Whether the numba engine is available."""
+
+
+def use_numba(engine: str) -> bool:
+    """Whether ``engine`` ("auto", "numba" or "numpy") runs the numba kernels (InputError otherwise)."""
+    if engine == "auto":
+        return HAVE_NUMBA
+    if engine == "numba":
+        if not HAVE_NUMBA:
+            raise InputError("engine: 'numba' was requested but numba is not installed")
+        return True
+    if engine == "numpy":
+        return False
+    raise InputError(f"engine: expected 'auto', 'numba' or 'numpy', got {engine!r}")
 
 
 def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:

@@ -41,6 +41,7 @@ from bayeshead.models._composite_kernels import (
     _forward_dense,
     _logsumexp,
     _viterbi_dense,
+    use_numba,
 )
 
 __all__ = ["CompositeHMM", "DecodeResult", "Posterior", "upsample_path", "HAVE_NUMBA"]
@@ -48,9 +49,9 @@ __all__ = ["CompositeHMM", "DecodeResult", "Posterior", "upsample_path", "HAVE_N
 Engine = Literal["auto", "numba", "numpy"]
 
 _SUM_TOL = 1e-6
+"""Tolerance on probability rows summing to one."""
 POSTERIOR_BLOCK = 4096
 """Frames normalised at a time in :meth:`CompositeHMM.forward_backward` (bounds its temporaries)."""
-"""Tolerance on probability rows summing to one."""
 
 
 # ---------------------------------------------------------------------------
@@ -306,7 +307,7 @@ class CompositeHMM:
             every state, or an observation sequence no path can produce.
         """
         em = self._check_emissions(log_emissions)
-        if _use_numba(engine):
+        if use_numba(engine):
             log_prob, states = _ck._viterbi_numba(*self._kernel_args(), em)
         else:
             log_prob, states = _viterbi_dense(*self.dense(), em.reshape(em.shape[0], -1))
@@ -357,7 +358,7 @@ class CompositeHMM:
         """
         em = self._check_emissions(log_emissions)
         T, K, S = em.shape
-        if _use_numba(engine):
+        if use_numba(engine):
             args = self._kernel_args()
             log_alpha, _ = _ck._forward_numba(*args, em)
             log_beta = _ck._backward_numba(*args, em)
@@ -443,7 +444,7 @@ class CompositeHMM:
         T, K, S = em.shape
         uniforms = as_generator(rng).random((int(n_samples), T))
         log_init, start, trans, exit_, gb = self._kernel_args()
-        numba_engine = _use_numba(engine)
+        numba_engine = use_numba(engine)
         if numba_engine:
             log_alpha, log_entry = _ck._forward_numba(log_init, start, trans, exit_, gb, em)
         else:
@@ -569,13 +570,3 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _use_numba(engine: str) -> bool:
-    if engine == "auto":
-        return HAVE_NUMBA
-    if engine == "numba":
-        if not HAVE_NUMBA:
-            raise InputError("engine: 'numba' was requested but numba is not installed")
-        return True
-    if engine == "numpy":
-        return False
-    raise InputError(f"engine: expected 'auto', 'numba' or 'numpy', got {engine!r}")

@@ -46,6 +46,7 @@ import numpy as np
 
 from bayeshead._errors import InputError
 from bayeshead.geometry.rotations import euler_to_quat, quat_to_euler, sign_continuous, unwrap_degrees
+from bayeshead.models._composite_kernels import use_numba
 from bayeshead.synthesis.quaternion import _axis_angle, _conj, _exp_pure, _mul, _pure
 
 DEFAULT_STEP = 20
@@ -381,8 +382,7 @@ def squad(keys, key_frames, n_frames: int, *, time_weighted: bool = True, engine
     installation.
     """
     n_frames = _as_count(n_frames, "n_frames", 1)
-    if engine not in ("auto", "numba", "numpy"):
-        raise InputError(f"engine: expected 'auto', 'numba' or 'numpy', got {engine!r}")
+    compiled = use_numba(engine)
     keys = np.asarray(keys, dtype=float)
     if keys.ndim < 2 or keys.shape[-1] != 4:
         raise InputError(f"keys: expected quaternions of shape (..., n, 4), scalar first, got shape {keys.shape}")
@@ -397,9 +397,7 @@ def squad(keys, key_frames, n_frames: int, *, time_weighted: bool = True, engine
         return q.reshape(batch + (1, 4))
 
     out = np.empty((n_batch, n_frames, 4))
-    kernel = None if engine == "numpy" else _numba_kernel()
-    if kernel is None and engine == "numba":
-        raise InputError("engine: 'numba' was requested but numba is not installed")
+    kernel = _numba_kernel() if compiled else None
     if kernel is not None:
         kernel(np.ascontiguousarray(q), kf, bool(time_weighted), out)
     else:
