@@ -212,6 +212,31 @@ def test_decoder_lag_matters(small_models, clip):
     assert np.abs(out[0] - out[200]).max() > 1e-3  # filtering is not smoothing
 
 
+def test_short_lag_uses_the_cut_window_map(small_models, clip):
+    """At a lag below the regression's half width the stream's pooled map is the one fitted on the window
+    cut after t + lag: the stream equals, bit for bit, that of a copy whose full map is replaced by it, and
+    differs from the stream of a copy stored without the cut maps (which feeds held frames to the full map)."""
+    import copy
+
+    model = small_models["regression"]
+    reg = model.pose_regression_
+    j = reg._index(_emotion(model))
+    x = clip.samples[:16000]
+    lag_s = 2 / PROSODY_RATE
+    _, live = _run(model, x, lookahead=lag_s, rng=0, alpha=0.0)
+    swapped, older = copy.deepcopy(model), copy.deepcopy(model)
+    r = swapped.pose_regression_
+    coef, intercept = reg.lookahead_map(_emotion(model), 2)
+    r.cluster_intercept_[j] = reg.cluster_intercept_[j] + (intercept - reg.intercept_[j])
+    r.coef_[j], r.intercept_[j] = coef, intercept
+    r.lookahead_coef_ = r.lookahead_intercept_ = None
+    older.pose_regression_.lookahead_coef_ = older.pose_regression_.lookahead_intercept_ = None
+    _, same = _run(swapped, x, lookahead=lag_s, rng=0, alpha=0.0)
+    _, held = _run(older, x, lookahead=lag_s, rng=0, alpha=0.0)
+    assert np.array_equal(live.angles, same.angles)
+    assert np.abs(live.angles - held.angles).max() > 1e-3
+
+
 def test_trajectory_equals_offline_given_the_base_path(small_models):
     model = small_models["regression"]
     rng = np.random.default_rng(5)

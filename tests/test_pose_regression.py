@@ -84,6 +84,52 @@ def test_every_ridge_is_scikit_learns(data, fitted):
             np.testing.assert_allclose(fitted.cluster_intercept_[j, k], rk.intercept_, rtol=1e-8, atol=1e-10)
 
 
+def test_lookahead_maps_are_scikit_learns_on_the_cut_window(data, fitted):
+    """Row L of lookahead_coef_ is Ridge on the columns of frames t - w .. t + L (zero after them);
+    lookahead_map gives it for L < w and the full map from L = w on."""
+    prosody, poses, _, emos = data
+    w = fitted.half_width
+    assert fitted.lookahead_coef_.shape == (len(fitted.emotions_), w, 3, fitted.n_window_features)
+    for j, e in enumerate(fitted.emotions_):
+        idx = [i for i, x in enumerate(emos) if x == e]
+        X = np.concatenate([stack_window(prosody[i], w) for i in idx])
+        Y = np.concatenate([poses[i] for i in idx])
+        for L in range(w):
+            v = (w + L + 1) * F
+            ref = Ridge(alpha=10.0).fit(X[:, :v], Y)
+            coef, intercept = fitted.lookahead_map(e, L)
+            np.testing.assert_allclose(coef[:, :v], ref.coef_, rtol=1e-8, atol=1e-10)
+            assert not coef[:, v:].any()
+            np.testing.assert_allclose(intercept, ref.intercept_, rtol=1e-8, atol=1e-10)
+        for L in (w, w + 5):
+            coef, intercept = fitted.lookahead_map(e, L)
+            assert coef is fitted.coef_[j] or np.array_equal(coef, fitted.coef_[j])
+            assert np.array_equal(intercept, fitted.intercept_[j])
+    with pytest.raises(InputError, match="lookahead"):
+        fitted.lookahead_map("neutral", -1)
+
+
+def test_lookahead_maps_storage(fitted):
+    """They survive to_arrays/from_arrays; arrays written before them load with none (the full map
+    serves every lookahead); one without the other, a wrong shape or NaN is refused."""
+    back = PoseRegression.from_arrays(fitted.to_arrays())
+    assert back.lookahead_coef_.tobytes() == fitted.lookahead_coef_.tobytes()
+    assert back.lookahead_intercept_.tobytes() == fitted.lookahead_intercept_.tobytes()
+    older = {k: v for k, v in fitted.to_arrays().items() if not k.startswith("lookahead_")}
+    old = PoseRegression.from_arrays(older)
+    assert old.lookahead_coef_ is None and "lookahead_coef" not in old.to_arrays()
+    assert np.array_equal(old.lookahead_map("anger", 0)[0], fitted.coef_[1])
+    for edit, match in [
+        (lambda a: a.pop("lookahead_intercept"), "come together"),
+        (lambda a: a.update(lookahead_coef=a["lookahead_coef"][:, :1]), "lookahead_coef must have shape"),
+        (lambda a: a.update(lookahead_intercept=np.full_like(a["lookahead_intercept"], np.nan)), "finite"),
+    ]:
+        arrays = fitted.to_arrays()
+        edit(arrays)
+        with pytest.raises(FileFormatError, match=match):
+            PoseRegression.from_arrays(arrays)
+
+
 def test_small_clusters_use_the_pooled_map(fitted):
     assert np.all(fitted.pooled_ == (fitted.n_frames_ < 30))
     assert fitted.pooled_[:, 3].all() and not fitted.pooled_[:, :3].any()

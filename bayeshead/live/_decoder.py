@@ -13,7 +13,11 @@ For output frame ``t`` with lag ``L`` (60 Hz frames):
 - the regression's base pose is ``sum_k gamma_tk E[y | x_t, k]`` with the
   prosody window ``t - w .. t + w`` whose frames after ``t + L`` hold frame
   ``t + L`` (as :func:`~bayeshead.models.pose_regression.stack_window` holds
-  the last frame at the end of an utterance).
+  the last frame at the end of an utterance). At ``L < w`` the pooled part
+  of that pose is the regression's map fitted on the window cut after
+  ``t + L`` (:meth:`~bayeshead.models.pose_regression.PoseRegression.lookahead_map`),
+  which gives zero weight to the held frames; the cluster terms are the
+  offline ones. Models stored without those maps use the full map.
 
 At the end of the utterance the lag is cut at the last frame, as offline.
 With ``L`` at least the utterance's length every decision equals the offline
@@ -64,7 +68,10 @@ class FixedLagDecoder:
             reg = model.pose_regression_
             j = reg._index(emotion)
             self.w = int(reg.half_width)
-            self.coef, self.ci, self.cc = reg.coef_[j], reg.cluster_intercept_[j], reg.cluster_coef_[j]
+            self.coef, intercept = reg.lookahead_map(emotion, self.lag)
+            # b_k carries the full map's intercept a: swap in the visible-window map's
+            self.ci = reg.cluster_intercept_[j] + (intercept - reg.intercept_[j])
+            self.cc = reg.cluster_coef_[j]
         self.start = self.next_out = self.n_in = int(start)
         self.em: list[np.ndarray] = []  # emissions of frames next_out .. n_in - 1
         self.alpha: list[np.ndarray] = []  # normalised filtered log messages, same frames

@@ -24,7 +24,15 @@ and the pose ``y_t`` (pitch, yaw, roll in degrees at 60 Hz) is modelled as
   (``b_k = a``, ``D_k = 0``), and that is recorded.
 
 Intercepts are never penalised (the data are centred first), as in
-:class:`sklearn.linear_model.Ridge`. This is the conditional mean of a joint
+:class:`sklearn.linear_model.Ridge`.
+
+For a caller that sees only ``L < w`` frames past ``t`` (the live stream at a
+short lookahead), :meth:`PoseRegression.fit` also fits the pooled map on the
+truncated window ``t - w ... t + L`` for every ``L = 0 ... w - 1``
+(``lookahead_coef_``, ``lookahead_intercept_``, same penalty): the best
+linear map from what that caller has, in place of the full map fed with
+frame ``t + L`` held in the unseen slots, which is an input the full map
+never saw in training. This is the conditional mean of a joint
 Gaussian of (prosody window, pose) per cluster whose cross-covariance is
 shrunk to the emotion's pooled one: a GMM regression in the sense of Toda et
 al. (2007), used for head motion by Le et al. (2012).
@@ -100,6 +108,29 @@ def upsample_poses(poses, n_frames: int, *, factor: int = 2) -> np.ndarray:
     return out
 
 
+def _ridge_truncated(X: np.ndarray, Y: np.ndarray, lam: float, half_width: int, n_features: int):
+    """The ridge maps on the windows cut after ``t + L``, for ``L = 0 ... w - 1``.
+
+    Returns ``coef`` (w, q, D), zero in the columns of the frames after
+    ``t + L``, and ``intercept`` (w, q): row ``L`` is what :func:`_ridge`
+    gives on ``X[:, :(w + L + 1) F]`` (one centring and one Gram matrix for
+    all ``L``).
+    """
+    x_mean, y_mean = X.mean(axis=0), Y.mean(axis=0)
+    Xc = X - x_mean
+    gram = Xc.T @ Xc
+    gram[np.diag_indices_from(gram)] += lam
+    cross = Xc.T @ (Y - y_mean)
+    w, D = int(half_width), X.shape[1]
+    coef = np.zeros((w, Y.shape[1], D))
+    intercept = np.zeros((w, Y.shape[1]))
+    for L in range(w):
+        v = (w + L + 1) * int(n_features)
+        coef[L, :, :v] = linalg.solve(gram[:v, :v], cross[:v], assume_a="pos").T
+        intercept[L] = y_mean - coef[L, :, :v] @ x_mean[:v]
+    return coef, intercept
+
+
 def _ridge(X: np.ndarray, Y: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
     """Ridge regression with an unpenalised intercept: (coef (q, D), intercept (q,)).
 
@@ -150,12 +181,20 @@ class PoseRegression:
         Training frames per emotion and cluster.
     pooled_ : ndarray of bool (E, K)
         Where the pooled model is used.
+    lookahead_coef_ : ndarray (E, w, 3, D) or None
+        Row ``L``: the pooled map fitted on the window cut after ``t + L``
+        (zero in the columns of the later frames), for ``L = 0 ... w - 1``.
+        None for regressions stored before these maps were (see
+        :meth:`lookahead_map`).
+    lookahead_intercept_ : ndarray (E, w, 3) or None
+        Their intercepts.
     """
 
     _ARRAY_FIELDS = ("coef", "intercept", "cluster_coef", "cluster_intercept", "n_frames", "pooled")
+    _LOOKAHEAD_FIELDS = ("lookahead_coef", "lookahead_intercept")
 
     def __init__(self, *, half_width: int = 15, lam_global: float = 10.0, lam_cluster: float = 3000.0, min_frames: int = 60,
-                 cluster_shrink: float = 1.0):
+                 cluster_shrink: float | Sequence[float] = 1.0):
         self.half_width = half_width
         self.lam_global = lam_global
         self.lam_cluster = lam_cluster
@@ -226,12 +265,18 @@ class PoseRegression:
         self.cluster_intercept_ = np.zeros((E, K, 3))
         self.n_frames_ = np.zeros((E, K), dtype=np.int64)
         self.pooled_ = np.ones((E, K), dtype=bool)
+        w = int(self.half_width)
+        self.lookahead_coef_ = np.zeros((E, w, 3, D))
+        self.lookahead_intercept_ = np.zeros((E, w, 3))
         for j, e in enumerate(self.emotions_):
             idx = by_emotion[e]
             X = np.concatenate([stack_window(prosody[i], self.half_width) for i in idx])
             Y = np.concatenate([np.asarray(poses[i], dtype=np.float64) for i in idx])
             L = np.concatenate([np.asarray(labels[i]) for i in idx])
             self.coef_[j], self.intercept_[j] = _ridge(X, Y, float(self.lam_global))
+            self.lookahead_coef_[j], self.lookahead_intercept_[j] = _ridge_truncated(
+                X, Y, float(self.lam_global), w, self.n_features_
+            )
             residual = Y - X @ self.coef_[j].T
             self.n_frames_[j] = np.bincount(L, minlength=K)
             for k in range(K):
@@ -260,6 +305,20 @@ class PoseRegression:
         if e not in self.emotions_:
             raise InputError(f"emotion: the pose regression has no {e!r} model; it was fitted on {', '.join(self.emotions_)}")
         return self.emotions_.index(e)
+
+    def lookahead_map(self, emotion, lookahead: int) -> tuple[np.ndarray, np.ndarray]:
+        """The pooled map for a caller that sees ``lookahead`` frames past ``t``: (coef (3, D), intercept (3,)).
+
+        At ``lookahead >= w``, or for a regression stored without the
+        truncated maps, this is the full map (``coef_``, ``intercept_``);
+        below, the map fitted on the window cut after ``t + lookahead``,
+        whose columns of the later frames are zero.
+        """
+        j = self._index(emotion)
+        L = _check_int(lookahead, "lookahead", 0)
+        if L >= int(self.half_width) or getattr(self, "lookahead_coef_", None) is None:
+            return self.coef_[j], self.intercept_[j]
+        return self.lookahead_coef_[j, L], self.lookahead_intercept_[j, L]
 
     def predict(self, prosody, emotion) -> np.ndarray:
         """``E[y_t | x_t, k]`` for every frame and cluster.
@@ -337,6 +396,8 @@ class PoseRegression:
         """Everything learned, plus the settings, as plain numeric arrays (see :meth:`from_arrays`)."""
         self._check_fitted()
         out = {name: np.array(getattr(self, name + "_"), copy=True) for name in self._ARRAY_FIELDS}
+        if getattr(self, "lookahead_coef_", None) is not None:
+            out.update({name: np.array(getattr(self, name + "_"), copy=True) for name in self._LOOKAHEAD_FIELDS})
         out["emotion_codes"] = np.array([EMOTIONS.index(e) for e in self.emotions_], dtype=np.int64)
         out["half_width"] = np.array(int(self.half_width), dtype=np.int64)
         out["min_frames"] = np.array(int(self.min_frames), dtype=np.int64)
@@ -391,6 +452,19 @@ class PoseRegression:
             setattr(self, name + "_", get[name].astype(np.float64))
         self.n_frames_ = get["n_frames"].astype(np.int64)
         self.pooled_ = get["pooled"].astype(bool)
+        self.lookahead_coef_ = self.lookahead_intercept_ = None  # absent from arrays written before them
+        present = [name for name in cls._LOOKAHEAD_FIELDS if name in arrays]
+        if present:
+            if len(present) != 2:
+                raise FileFormatError("pose regression arrays: lookahead_coef and lookahead_intercept come together")
+            w = self.half_width
+            for name, shape in (("lookahead_coef", (E, w, 3, D)), ("lookahead_intercept", (E, w, 3))):
+                value = np.asarray(arrays[name])
+                if value.shape != shape:
+                    raise FileFormatError(f"pose regression arrays: {name} must have shape {shape}, got {value.shape}")
+                if value.dtype.kind != "f" or not np.all(np.isfinite(value)):
+                    raise FileFormatError(f"pose regression arrays: {name} must be finite floats")
+                setattr(self, name + "_", value.astype(np.float64))
         return self
 
 
