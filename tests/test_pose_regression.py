@@ -191,6 +191,7 @@ def test_arrays_round_trip_through_npz_without_pickle(data, fitted):
         (lambda a: a.update(emotion_codes=np.array([0, 9])), "emotion codes"),
         (lambda a: a.update(intercept=np.full_like(a["intercept"], np.nan)), "finite"),
         (lambda a: a.update(cluster_shrink=np.array(2.0)), "cluster_shrink"),
+        (lambda a: a.update(cluster_shrink=np.array([0.5, 1.0])), "cluster_shrink must be a number or three"),
     ],
 )
 def test_bad_arrays_are_refused(fitted, edit, match):
@@ -208,9 +209,12 @@ def test_bad_arrays_are_refused(fitted, edit, match):
         ({"lam_global": 0.0}, r"lam_global: expected a finite ridge penalty > 0, got 0\.0"),
         ({"lam_cluster": np.inf}, "lam_cluster"),
         ({"min_frames": 0}, "min_frames"),
-        ({"cluster_shrink": 1.5}, r"cluster_shrink: expected a number in \[0, 1\], got 1\.5"),
+        ({"cluster_shrink": 1.5}, r"cluster_shrink: expected a number in \[0, 1\] or three of them \(pitch, yaw, roll\), got 1\.5"),
         ({"cluster_shrink": -0.1}, "cluster_shrink"),
         ({"cluster_shrink": True}, "cluster_shrink"),
+        ({"cluster_shrink": (0.5, 1.0)}, r"three of them \(pitch, yaw, roll\), got \(0\.5, 1\.0\)"),
+        ({"cluster_shrink": (0.5, 1.0, 1.2)}, "cluster_shrink"),
+        ({"cluster_shrink": "0.5"}, "cluster_shrink"),
     ],
 )
 def test_bad_settings(data, kwargs, match):
@@ -279,3 +283,24 @@ def test_cluster_shrink_scales_the_corrections(data, fitted, s):
     assert back.cluster_shrink == s
     older = {k: v for k, v in fitted.to_arrays().items() if k != "cluster_shrink"}
     assert PoseRegression.from_arrays(older).cluster_shrink == 1.0
+
+
+def test_cluster_shrink_per_angle(data, fitted):
+    """Three factors scale the pitch, yaw and roll rows apart: a row at 1 stays bit for bit as fitted, a row
+    at 0 is the pooled map; the triple survives to_arrays/from_arrays (a number stays a number)."""
+    shrunk = PoseRegression(half_width=2, lam_global=10.0, lam_cluster=50.0, min_frames=30,
+                            cluster_shrink=(0.3, 1.0, 0.0)).fit(*data, n_clusters=K)
+    a = fitted.intercept_[:, None, :]
+    np.testing.assert_allclose(shrunk.cluster_coef_[:, :, 0], 0.3 * fitted.cluster_coef_[:, :, 0], rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(shrunk.cluster_intercept_[..., 0] - a[..., 0],
+                               0.3 * (fitted.cluster_intercept_[..., 0] - a[..., 0]), rtol=1e-12, atol=1e-12)
+    assert shrunk.cluster_coef_[:, :, 1].tobytes() == fitted.cluster_coef_[:, :, 1].tobytes()
+    assert shrunk.cluster_intercept_[..., 1].tobytes() == fitted.cluster_intercept_[..., 1].tobytes()
+    assert not shrunk.cluster_coef_[:, :, 2].any()
+    np.testing.assert_allclose(shrunk.cluster_intercept_[..., 2], np.broadcast_to(a[..., 2], shrunk.cluster_intercept_[..., 2].shape),
+                               rtol=1e-12, atol=1e-12)
+    arrays = shrunk.to_arrays()
+    assert arrays["cluster_shrink"].shape == (3,) and fitted.to_arrays()["cluster_shrink"].shape == ()
+    back = PoseRegression.from_arrays(arrays)
+    assert back.cluster_shrink == (0.3, 1.0, 0.0)
+    assert back.predict(data[0][0], "neutral").tobytes() == shrunk.predict(data[0][0], "neutral").tobytes()

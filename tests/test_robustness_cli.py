@@ -601,6 +601,8 @@ CASES: list[Case] = [
     C("fit/clusters_0", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--clusters", "0"], 2, r"--clusters: expected an integer in \[1, 1024\], got 0", sub=True),
     C("fit/clusters_too_many", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--clusters", "5000"], 2, r"--clusters: expected an integer in \[1, 1024\]"),
     C("fit/cluster_shrink_above_1", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--cluster-shrink", "2"], 2, r"--cluster-shrink: expected a number in \[0, 1\], got 2"),
+    C("fit/cluster_shrink_two_numbers", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--cluster-shrink", "0.5,1"], 2, r"--cluster-shrink: expected a number in \[0, 1\] or three of them as P,Y,R, got '0\.5,1'"),
+    C("fit/cluster_shrink_roll_above_1", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--cluster-shrink", "0.5,1,3"], 2, r"--cluster-shrink: expected a number in \[0, 1\], got 3"),
     C("fit/alpha_negative", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--alpha", "-0.5"], 2, r"--alpha: expected a number >= 0, got -0\.5"),
     C("fit/alpha_inf", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--alpha", "inf"], 2, r"--alpha: expected a finite number"),
     C("fit/states_0", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--states", "0"], 2, r"--states: expected an integer in \[1, 16\]"),

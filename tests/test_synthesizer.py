@@ -136,6 +136,29 @@ def test_a_regression_model_without_its_arrays_or_method_is_refused(fitted):
         HeadMotionSynthesizer.from_arrays(meta, arrays)
 
 
+def test_default_cluster_shrink_halves_the_pitch_corrections(fitted):
+    """cluster_shrink=None resolves to REGRESSION_CLUSTER_SHRINK, which model.json records as a list; a
+    regression folder written before the setting existed (no cluster_shrink in its settings or arrays) was
+    fitted without shrinkage and loads as 1, with the same predictions."""
+    from bayeshead.synthesis.synthesizer import REGRESSION_CLUSTER_SHRINK
+
+    assert fitted.cluster_shrink is None and REGRESSION_CLUSTER_SHRINK == (0.5, 1.0, 1.0)
+    assert fitted.pose_regression_.cluster_shrink == REGRESSION_CLUSTER_SHRINK
+    meta, arrays = fitted.to_arrays()
+    assert meta["settings"]["cluster_shrink"] == [0.5, 1.0, 1.0]
+    again = HeadMotionSynthesizer.from_arrays(json.loads(json.dumps(meta)), arrays)
+    assert again.cluster_shrink == [0.5, 1.0, 1.0] and again._method_cluster_shrink() == REGRESSION_CLUSTER_SHRINK
+    old_meta = json.loads(json.dumps(meta))
+    del old_meta["settings"]["cluster_shrink"]
+    with pytest.raises(FileFormatError, match="do not describe the pose regression arrays"):
+        HeadMotionSynthesizer.from_arrays(old_meta, arrays)  # these arrays were shrunk: not an old folder
+    old_arrays = {k: v for k, v in arrays.items() if k != "pose_cluster_shrink"}
+    with pytest.raises(FileFormatError, match="do not describe the pose regression arrays"):
+        HeadMotionSynthesizer.from_arrays(meta, old_arrays)
+    old = HeadMotionSynthesizer.from_arrays(old_meta, old_arrays)
+    assert old._method_cluster_shrink() == 1.0 and old.pose_regression_.cluster_shrink == 1.0
+
+
 @pytest.mark.reproducibility
 def test_a_model_saved_before_the_methods_loads_as_the_paper_method(paper, corpus, tmp_path):
     """Format version 1: no method, insertion, key step or regression settings, no per-emotion arrays."""

@@ -58,6 +58,15 @@ unit_interval = float_in(0.0, 1.0, number="a number", quantity="a number")
 """A number in [0, 1]."""
 
 
+def shrink(text: str) -> float | tuple[float, float, float]:
+    """--cluster-shrink: a number in [0, 1], or three (``PITCH,YAW,ROLL``)."""
+    parts = text.split(",")
+    if len(parts) not in (1, 3):
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1] or three of them as P,Y,R, got {text!r}")
+    values = tuple(unit_interval(p) for p in parts)
+    return values[0] if len(values) == 1 else values
+
+
 def seed(text: str) -> int:
     value = _number(text, int)
     if value < 0:

@@ -575,9 +575,10 @@ def register(sub) -> None:
     p.add_argument("--covariance", choices=("full", "diag"), default="full", help="emission covariance (default full)")
     p.add_argument("--alpha", type=T.nonneg_float, default=0.5, help="default noise attenuation (default 0.5)")
     p.add_argument(
-        "--cluster-shrink", type=T.unit_interval, default=1.0, metavar="S",
+        "--cluster-shrink", type=T.shrink, default=None, metavar="S|P,Y,R",
         help="regression method: scale of the per-cluster corrections of the pose regression toward its pooled "
-        "map, in [0, 1] (0: the pooled map alone; default 1)",
+        "map, in [0, 1], one for all angles or pitch,yaw,roll (0: the pooled map alone, 1: as fitted; "
+        "default 0.5,1,1: the pitch corrections halved)",
     )
     p.add_argument(
         "--test-fraction", type=T.unit_interval_open_right, default=0.25, metavar="F",

@@ -48,7 +48,7 @@ from scipy import linalg
 from bayeshead._errors import BayesheadError, FileFormatError, InputError
 from bayeshead.data.emotions import EMOTIONS, normalize_emotion
 
-__all__ = ["PREDICT_BLOCK", "PoseRegression", "stack_window", "upsample_poses"]
+__all__ = ["PREDICT_BLOCK", "PoseRegression", "shrink_factors", "stack_window", "upsample_poses"]
 
 PREDICT_BLOCK = 8192
 """Frames (60 Hz, 2.3 min) predicted at a time: longer prosody is predicted block by block, so
@@ -159,10 +159,11 @@ class PoseRegression:
         Ridge penalty of the per-cluster corrections ``D_k`` (shrinkage toward ``A``).
     min_frames : int, default 60
         Fewer frames of a cluster for an emotion (1 s at 60 Hz) -> the pooled model.
-    cluster_shrink : float in [0, 1], default 1
+    cluster_shrink : float in [0, 1] or three of them, default 1
         Scale of the fitted cluster corrections: ``b_k`` becomes
         ``a + s (b_k - a)`` and ``D_k`` becomes ``s D_k``. 0 is the pooled map
-        alone, 1 the corrections as fitted.
+        alone, 1 the corrections as fitted. Three numbers scale the pitch,
+        yaw and roll rows apart.
 
     Attributes
     ----------
@@ -208,9 +209,7 @@ class PoseRegression:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not np.isfinite(v) or v <= 0:
                 raise InputError(f"{name}: expected a finite ridge penalty > 0, got {v!r}")
-        v = self.cluster_shrink
-        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not 0.0 <= v <= 1.0:
-            raise InputError(f"cluster_shrink: expected a number in [0, 1], got {v!r}")
+        shrink_factors(self.cluster_shrink)
 
     @property
     def n_window_features(self) -> int:
@@ -286,12 +285,12 @@ class PoseRegression:
                 sel = L == k
                 self.cluster_coef_[j, k], self.cluster_intercept_[j, k] = _ridge(X[sel], residual[sel], float(self.lam_cluster))
                 self.pooled_[j, k] = False
-        s = float(self.cluster_shrink)
-        if s != 1.0:
-            own = ~self.pooled_
-            a = np.broadcast_to(self.intercept_[:, None, :], self.cluster_intercept_.shape)
-            self.cluster_intercept_[own] = a[own] + s * (self.cluster_intercept_[own] - a[own])
-            self.cluster_coef_ *= s
+        own = ~self.pooled_
+        for d, s in enumerate(shrink_factors(self.cluster_shrink)):
+            if s != 1.0:  # the rows left at 1 stay bit for bit as fitted
+                a = self.intercept_[:, None, d] + np.zeros(own.shape)
+                self.cluster_intercept_[own, d] = a[own] + s * (self.cluster_intercept_[own, d] - a[own])
+                self.cluster_coef_[:, :, d] *= s
         return self
 
     # ------------------------------------------------------------- predict
@@ -403,7 +402,8 @@ class PoseRegression:
         out["min_frames"] = np.array(int(self.min_frames), dtype=np.int64)
         out["lam_global"] = np.array(float(self.lam_global))
         out["lam_cluster"] = np.array(float(self.lam_cluster))
-        out["cluster_shrink"] = np.array(float(self.cluster_shrink))
+        shrink = shrink_factors(self.cluster_shrink)
+        out["cluster_shrink"] = np.array(shrink[0]) if _is_one_number(self.cluster_shrink) else np.array(shrink)
         out["n_features"] = np.array(int(self.n_features_), dtype=np.int64)
         return out
 
@@ -419,10 +419,12 @@ class PoseRegression:
             raise FileFormatError("pose regression arrays: settings must be scalars") from None
         n_features = settings.pop("n_features")
         if "cluster_shrink" in arrays:  # absent from arrays written before the setting existed: 1
-            try:
-                settings["cluster_shrink"] = np.asarray(arrays["cluster_shrink"]).item()
-            except ValueError:
-                raise FileFormatError("pose regression arrays: settings must be scalars") from None
+            shrink = np.asarray(arrays["cluster_shrink"])
+            if shrink.shape not in ((), (3,)) or shrink.dtype.kind not in "fiu":
+                raise FileFormatError(
+                    f"pose regression arrays: cluster_shrink must be a number or three, got shape {shrink.shape} of {shrink.dtype}"
+                )
+            settings["cluster_shrink"] = shrink.item() if shrink.ndim == 0 else tuple(float(v) for v in shrink)
         self = cls(**settings)
         try:
             self._check_settings()
@@ -466,6 +468,25 @@ class PoseRegression:
                     raise FileFormatError(f"pose regression arrays: {name} must be finite floats")
                 setattr(self, name + "_", value.astype(np.float64))
         return self
+
+
+def _is_one_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
+def shrink_factors(value) -> tuple[float, float, float]:
+    """``cluster_shrink`` as (pitch, yaw, roll) factors: one number in [0, 1] for all three, or three.
+
+    InputError naming ``cluster_shrink`` otherwise.
+    """
+    values = (value,) * 3 if _is_one_number(value) else value
+    try:
+        values = tuple(values)
+    except TypeError:
+        values = ()
+    if len(values) != 3 or not all(_is_one_number(v) and 0.0 <= v <= 1.0 for v in values):
+        raise InputError(f"cluster_shrink: expected a number in [0, 1] or three of them (pitch, yaw, roll), got {value!r}")
+    return tuple(float(v) for v in values)
 
 
 def _check_int(value, name: str, minimum: int) -> int:

@@ -15,7 +15,7 @@ from bayeshead.data.emotions import normalize_emotion
 from bayeshead.features.normalize import ProsodyStats
 from bayeshead.models.bigram import BigramModel
 from bayeshead.models.cluster_hmm import ClusterHMMSet
-from bayeshead.models.pose_regression import PoseRegression
+from bayeshead.models.pose_regression import PoseRegression, shrink_factors
 from bayeshead.synthesis._options import METHODS
 
 
@@ -71,6 +71,7 @@ def model_from_arrays(cls, meta: dict, arrays: dict):
         settings.setdefault("method", "paper")
     elif "method" not in settings:
         raise FileFormatError(f"model.json: settings.method is missing (expected one of {', '.join(METHODS)})")
+    settings.setdefault("cluster_shrink", 1.0)  # folders written before the setting were fitted without shrinkage
     try:
         self = cls(**settings)
         self.means_ = np.asarray(arrays["codebook_means"], dtype=np.float64)
@@ -132,8 +133,8 @@ def model_from_arrays(cls, meta: dict, arrays: dict):
     if self.method == "regression":
         reg = PoseRegression.from_arrays({k[5:]: v for k, v in arrays.items() if k.startswith("pose_")})
         wanted = (self.window, float(self.lam_global), float(self.lam_cluster), self.min_cluster_frames,
-                  float(self.cluster_shrink), self.emotions_, self.n_clusters, len(PROSODY_FEATURES))
-        found = (reg.half_width, reg.lam_global, reg.lam_cluster, reg.min_frames, float(reg.cluster_shrink), reg.emotions_,
+                  shrink_factors(self._method_cluster_shrink()), self.emotions_, self.n_clusters, len(PROSODY_FEATURES))
+        found = (reg.half_width, reg.lam_global, reg.lam_cluster, reg.min_frames, shrink_factors(reg.cluster_shrink), reg.emotions_,
                  reg.n_clusters_, reg.n_features_)
         if wanted != found:
             raise FileFormatError(

@@ -61,7 +61,7 @@ from bayeshead._parallel import check_n_jobs
 from bayeshead.models.cluster_hmm import ClusterHMMSet
 from bayeshead.models.composite import CompositeHMM, upsample_path
 from bayeshead.models.insertion import fit_insertion, segments_per_second
-from bayeshead.models.pose_regression import PoseRegression, upsample_poses
+from bayeshead.models.pose_regression import PoseRegression, shrink_factors, upsample_poses
 from bayeshead.models.segments import group_label_sequences, group_segments, labels_to_prosody_rate, segment_labels
 from bayeshead.models.vq import LBGQuantizer
 from bayeshead.synthesis._options import KEY_STEP, METHODS, _check_alpha  # KEY_STEP also re-exported from here
@@ -73,6 +73,10 @@ DEFAULT_ALPHA = 0.5
 REGRESSION_KEY_STEP = 10
 """Key-point spacing of ``method="regression"`` in 120 Hz frames: 12 key-points per second.
 (The paper's 6 per second, :data:`KEY_STEP`, smooth the regression's output too much.)"""
+
+REGRESSION_CLUSTER_SHRINK = (0.5, 1.0, 1.0)
+"""Default ``cluster_shrink`` (pitch, yaw, roll): the pitch rows of the pose regression's cluster
+corrections halved toward the pooled map (docs/method/model.md has the measurements)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -170,10 +174,13 @@ class HeadMotionSynthesizer:
     min_cluster_frames : int
         ``method="regression"``: fewer frames of a cluster for an emotion ->
         that cluster uses the pooled map.
-    cluster_shrink : float in [0, 1], default 1
+    cluster_shrink : float in [0, 1], three of them, or None
         ``method="regression"``: scale of the per-cluster corrections toward
-        the pooled map (0: the pooled map alone; see
-        :class:`~bayeshead.models.pose_regression.PoseRegression`).
+        the pooled map (0: the pooled map alone, 1: as fitted; three numbers
+        for pitch, yaw and roll apart; see
+        :class:`~bayeshead.models.pose_regression.PoseRegression`). None
+        (default): :data:`REGRESSION_CLUSTER_SHRINK`, the pitch corrections
+        halved.
     pseudo_count : float
         Dirichlet pseudo-count of the bigram estimates.
     max_iter, tol : int, float
@@ -226,7 +233,7 @@ class HeadMotionSynthesizer:
         lam_global: float = 10.0,
         lam_cluster: float = 3000.0,
         min_cluster_frames: int = 60,
-        cluster_shrink: float = 1.0,
+        cluster_shrink: float | tuple | None = None,
         pseudo_count: float = 0.5,
         max_iter: int = 100,
         tol: float = 1e-4,
@@ -275,14 +282,20 @@ class HeadMotionSynthesizer:
                 raise InputError(f"{name}: expected a finite ridge penalty > 0, got {value!r}")
         if not _is_int(self.min_cluster_frames, 1):
             raise InputError(f"min_cluster_frames: expected an integer >= 1 (60 Hz frames), got {self.min_cluster_frames!r}")
-        if not (_is_real(self.cluster_shrink) and 0.0 <= self.cluster_shrink <= 1.0):
-            raise InputError(f"cluster_shrink: expected a number in [0, 1], got {self.cluster_shrink!r}")
+        if self.cluster_shrink is not None:
+            shrink_factors(self.cluster_shrink)
 
     def _method_insertion(self):
         """``insertion`` with None resolved: "auto" or a float."""
         if self.insertion is None:
             return "auto" if self.method == "regression" else 0.0
         return self.insertion if isinstance(self.insertion, str) else float(self.insertion)
+
+    def _method_cluster_shrink(self) -> float | tuple[float, float, float]:
+        """``cluster_shrink`` with None resolved (one float, or three for pitch, yaw, roll)."""
+        if self.cluster_shrink is None:
+            return REGRESSION_CLUSTER_SHRINK
+        return float(self.cluster_shrink) if _is_real(self.cluster_shrink) else shrink_factors(self.cluster_shrink)
 
     def _method_key_step(self) -> int:
         if self.key_step is None:
@@ -358,7 +371,7 @@ class HeadMotionSynthesizer:
             say(f"pose regression: +-{self.window} prosody frames -> pose, per emotion and cluster")
             self.pose_regression_ = PoseRegression(
                 half_width=self.window, lam_global=self.lam_global, lam_cluster=self.lam_cluster,
-                min_frames=self.min_cluster_frames, cluster_shrink=self.cluster_shrink,
+                min_frames=self.min_cluster_frames, cluster_shrink=self._method_cluster_shrink(),
             ).fit(
                 prosody,
                 [motion_at_prosody_rate(u.motion)[: seg.n_frames] for u, seg in zip(corpus, segs)],
@@ -648,7 +661,7 @@ class HeadMotionSynthesizer:
             "lam_global": float(self.lam_global),
             "lam_cluster": float(self.lam_cluster),
             "min_cluster_frames": int(self.min_cluster_frames),
-            "cluster_shrink": float(self.cluster_shrink),
+            "cluster_shrink": _json_shrink(self._method_cluster_shrink()),
             "pseudo_count": float(self.pseudo_count),
             "max_iter": int(self.max_iter),
             "tol": float(self.tol),
@@ -717,6 +730,11 @@ def model_summary(model: HeadMotionSynthesizer) -> str:
             line += f"  segments/s decoded {model.decoded_segment_rate_[e]:.2f} vs recorded {model.segment_rate_[e]:.2f}"
         lines.append(line)
     return "\n".join(lines)
+
+
+def _json_shrink(value):
+    """A resolved ``cluster_shrink`` for model.json: a number, or a list of three."""
+    return value if isinstance(value, float) else [float(v) for v in value]
 
 
 def _is_real(value) -> bool:
