@@ -24,7 +24,10 @@ and the pose ``y_t`` (pitch, yaw, roll in degrees at 60 Hz) is modelled as
   (``b_k = a``, ``D_k = 0``), and that is recorded.
 
 Intercepts are never penalised (the data are centred first), as in
-:class:`sklearn.linear_model.Ridge`.
+:class:`sklearn.linear_model.Ridge`. This is the conditional mean of a joint
+Gaussian of (prosody window, pose) per cluster whose cross-covariance is
+shrunk to the emotion's pooled one: a GMM regression in the sense of Toda et
+al. (2007), used for head motion by Le et al. (2012).
 
 For a caller that sees only ``L < w`` frames past ``t`` (the live stream at a
 short lookahead), :meth:`PoseRegression.fit` also fits the pooled map on the
@@ -32,10 +35,7 @@ truncated window ``t - w ... t + L`` for every ``L = 0 ... w - 1``
 (``lookahead_coef_``, ``lookahead_intercept_``, same penalty): the best
 linear map from what that caller has, in place of the full map fed with
 frame ``t + L`` held in the unseen slots, which is an input the full map
-never saw in training. This is the conditional mean of a joint
-Gaussian of (prosody window, pose) per cluster whose cross-covariance is
-shrunk to the emotion's pooled one: a GMM regression in the sense of Toda et
-al. (2007), used for head motion by Le et al. (2012).
+never saw in training.
 """
 from __future__ import annotations
 
