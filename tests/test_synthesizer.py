@@ -139,7 +139,7 @@ def test_a_regression_model_without_its_arrays_or_method_is_refused(fitted):
 def test_default_cluster_shrink_halves_the_pitch_corrections(fitted):
     """cluster_shrink=None resolves to REGRESSION_CLUSTER_SHRINK, which model.json records as a list; a
     regression folder written before the setting existed (no cluster_shrink in its settings or arrays) was
-    fitted without shrinkage and loads as 1, with the same predictions."""
+    fitted without shrinkage and loads as 1; the settings and the arrays must agree."""
     from bayeshead.synthesis.synthesizer import REGRESSION_CLUSTER_SHRINK
 
     assert fitted.cluster_shrink is None and REGRESSION_CLUSTER_SHRINK == (0.5, 1.0, 1.0)
