@@ -25,12 +25,9 @@ import numpy as np
 
 from bayeshead._errors import BayesheadError, InputError
 from bayeshead.cli import _types as T
+from bayeshead.cli.commands import _say
 
 MAX_BLOCK_MS = 1000.0
-
-
-def _say(*parts) -> None:
-    print(*parts, file=sys.stderr, flush=True)
 
 
 _block_ms = T.float_in(0.0, MAX_BLOCK_MS, number="a block length in milliseconds", quantity="a block length",

@@ -7,17 +7,13 @@ works without the video extra.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from bayeshead.cli import _types as T
+from bayeshead.cli.commands import _say
 
 MIN_FPS, MAX_FPS = 1.0, 120.0
 MIN_SIZE, MAX_SIZE = 64, 2048
-
-
-def _say(*parts) -> None:
-    print(*parts, file=sys.stderr, flush=True)
 
 
 _fps = T.float_in(MIN_FPS, MAX_FPS, number="a number of frames per second", quantity="frames per second")

@@ -7,14 +7,10 @@ commands, so ``bayeshead --help`` works without the video extra.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from bayeshead.cli import _types as T
-
-
-def _say(*parts) -> None:
-    print(*parts, file=sys.stderr, flush=True)
+from bayeshead.cli.commands import _say
 
 
 def cmd_pose(args) -> int:
