@@ -108,27 +108,23 @@ def upsample_poses(poses, n_frames: int, *, factor: int = 2) -> np.ndarray:
     return out
 
 
-def _ridge_truncated(X: np.ndarray, Y: np.ndarray, lam: float, half_width: int, n_features: int):
-    """The ridge maps on the windows cut after ``t + L``, for ``L = 0 ... w - 1``.
+def _ridge_prefixes(X: np.ndarray, Y: np.ndarray, lam: float, sizes) -> list[tuple[np.ndarray, np.ndarray]]:
+    """:func:`_ridge` on the leading ``v`` columns of ``X`` for every ``v`` in ``sizes``.
 
-    Returns ``coef`` (w, q, D), zero in the columns of the frames after
-    ``t + L``, and ``intercept`` (w, q): row ``L`` is what :func:`_ridge`
-    gives on ``X[:, :(w + L + 1) F]`` (one centring and one Gram matrix for
-    all ``L``).
+    One centring and one Gram matrix serve them all (the regression's full
+    map and its maps on the windows cut after ``t + L``). Returns
+    ``(coef (q, v), intercept (q,))`` per size.
     """
     x_mean, y_mean = X.mean(axis=0), Y.mean(axis=0)
     Xc = X - x_mean
     gram = Xc.T @ Xc
     gram[np.diag_indices_from(gram)] += lam
     cross = Xc.T @ (Y - y_mean)
-    w, D = int(half_width), X.shape[1]
-    coef = np.zeros((w, Y.shape[1], D))
-    intercept = np.zeros((w, Y.shape[1]))
-    for L in range(w):
-        v = (w + L + 1) * int(n_features)
-        coef[L, :, :v] = linalg.solve(gram[:v, :v], cross[:v], assume_a="pos").T
-        intercept[L] = y_mean - coef[L, :, :v] @ x_mean[:v]
-    return coef, intercept
+    out = []
+    for v in sizes:
+        coef = linalg.solve(gram[:v, :v], cross[:v], assume_a="pos").T
+        out.append((coef, y_mean - coef @ x_mean[:v]))
+    return out
 
 
 def _ridge(X: np.ndarray, Y: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
@@ -138,12 +134,7 @@ def _ridge(X: np.ndarray, Y: np.ndarray, lam: float) -> tuple[np.ndarray, np.nda
     ``(Xc^T Xc + lam I) W^T = Xc^T Yc`` by Cholesky (what scikit-learn's
     ``Ridge(alpha=lam)`` computes with its Cholesky solver).
     """
-    x_mean, y_mean = X.mean(axis=0), Y.mean(axis=0)
-    Xc = X - x_mean
-    gram = Xc.T @ Xc
-    gram[np.diag_indices_from(gram)] += lam
-    coef = linalg.solve(gram, Xc.T @ (Y - y_mean), assume_a="pos").T
-    return coef, y_mean - coef @ x_mean
+    return _ridge_prefixes(X, Y, lam, [X.shape[1]])[0]
 
 
 class PoseRegression:
@@ -272,10 +263,12 @@ class PoseRegression:
             X = np.concatenate([stack_window(prosody[i], self.half_width) for i in idx])
             Y = np.concatenate([np.asarray(poses[i], dtype=np.float64) for i in idx])
             L = np.concatenate([np.asarray(labels[i]) for i in idx])
-            self.coef_[j], self.intercept_[j] = _ridge(X, Y, float(self.lam_global))
-            self.lookahead_coef_[j], self.lookahead_intercept_[j] = _ridge_truncated(
-                X, Y, float(self.lam_global), w, self.n_features_
-            )
+            # the cut windows t - w .. t + L (L < w) and the full window, from one Gram matrix
+            sizes = [(w + lag + 1) * self.n_features_ for lag in range(w + 1)]
+            *cut, (self.coef_[j], self.intercept_[j]) = _ridge_prefixes(X, Y, float(self.lam_global), sizes)
+            for lag, (coef, intercept) in enumerate(cut):
+                self.lookahead_coef_[j, lag, :, : coef.shape[1]] = coef
+                self.lookahead_intercept_[j, lag] = intercept
             residual = Y - X @ self.coef_[j].T
             self.n_frames_[j] = np.bincount(L, minlength=K)
             for k in range(K):
@@ -288,7 +281,7 @@ class PoseRegression:
         own = ~self.pooled_
         for d, s in enumerate(shrink_factors(self.cluster_shrink)):
             if s != 1.0:  # the rows left at 1 stay bit for bit as fitted
-                a = self.intercept_[:, None, d] + np.zeros(own.shape)
+                a = np.broadcast_to(self.intercept_[:, None, d], own.shape)
                 self.cluster_intercept_[own, d] = a[own] + s * (self.cluster_intercept_[own, d] - a[own])
                 self.cluster_coef_[:, :, d] *= s
         return self
@@ -315,7 +308,7 @@ class PoseRegression:
         """
         j = self._index(emotion)
         L = _check_int(lookahead, "lookahead", 0)
-        if L >= int(self.half_width) or getattr(self, "lookahead_coef_", None) is None:
+        if L >= int(self.half_width) or self.lookahead_coef_ is None:
             return self.coef_[j], self.intercept_[j]
         return self.lookahead_coef_[j, L], self.lookahead_intercept_[j, L]
 
@@ -395,7 +388,7 @@ class PoseRegression:
         """Everything learned, plus the settings, as plain numeric arrays (see :meth:`from_arrays`)."""
         self._check_fitted()
         out = {name: np.array(getattr(self, name + "_"), copy=True) for name in self._ARRAY_FIELDS}
-        if getattr(self, "lookahead_coef_", None) is not None:
+        if self.lookahead_coef_ is not None:
             out.update({name: np.array(getattr(self, name + "_"), copy=True) for name in self._LOOKAHEAD_FIELDS})
         out["emotion_codes"] = np.array([EMOTIONS.index(e) for e in self.emotions_], dtype=np.int64)
         out["half_width"] = np.array(int(self.half_width), dtype=np.int64)
