@@ -304,3 +304,49 @@ def test_cluster_shrink_per_angle(data, fitted):
     back = PoseRegression.from_arrays(arrays)
     assert back.cluster_shrink == (0.3, 1.0, 0.0)
     assert back.predict(data[0][0], "neutral").tobytes() == shrunk.predict(data[0][0], "neutral").tobytes()
+
+
+@pytest.mark.parametrize("c", [0, 1])
+def test_cluster_window_fits_the_corrections_on_the_central_frames(data, c):
+    """cluster_half_width c: each D_k is scikit-learn's Ridge of the pooled map's residual on the columns of
+    the frames t - c .. t + c, zero in the others; the pooled map is the whole window's as before; prediction
+    is the formula with those zeros; the setting survives to_arrays/from_arrays, arrays written before it
+    load as the whole window, and a file with a correction outside its window is refused."""
+    prosody, poses, labels, emos = data
+    w = 2
+    reg = PoseRegression(half_width=w, lam_global=10.0, lam_cluster=50.0, min_frames=30, cluster_half_width=c).fit(
+        *data, n_clusters=K
+    )
+    cols = slice((w - c) * F, (w + c + 1) * F)
+    assert reg.cluster_columns() == cols
+    for j, e in enumerate(reg.emotions_):
+        idx = [i for i, x in enumerate(emos) if x == e]
+        X = np.concatenate([stack_window(prosody[i], w) for i in idx])
+        Y = np.concatenate([poses[i] for i in idx])
+        L = np.concatenate([labels[i] for i in idx])
+        np.testing.assert_allclose(reg.coef_[j], Ridge(alpha=10.0).fit(X, Y).coef_, rtol=1e-8, atol=1e-10)
+        residual = Y - X @ reg.coef_[j].T
+        for k in range(K):
+            if reg.pooled_[j, k]:
+                continue
+            rk = Ridge(alpha=50.0).fit(X[L == k][:, cols], residual[L == k])
+            np.testing.assert_allclose(reg.cluster_coef_[j, k][:, cols], rk.coef_, rtol=1e-8, atol=1e-10)
+            np.testing.assert_allclose(reg.cluster_intercept_[j, k], rk.intercept_, rtol=1e-8, atol=1e-10)
+            assert not np.delete(reg.cluster_coef_[j, k], np.arange(X.shape[1])[cols], axis=1).any()
+        z = prosody[idx[0]]
+        x = stack_window(z, w)
+        expected = (x @ reg.coef_[j].T)[:, None] + reg.cluster_intercept_[j][None] + np.einsum("td,kqd->tkq", x, reg.cluster_coef_[j])
+        np.testing.assert_allclose(reg.predict(z, e), expected, rtol=1e-10, atol=1e-10)
+    arrays = reg.to_arrays()
+    assert PoseRegression.from_arrays(arrays).cluster_half_width == c
+    with pytest.raises(FileFormatError, match="zero outside the cluster window"):
+        PoseRegression.from_arrays({**arrays, "cluster_coef": arrays["cluster_coef"] + 1e-3})
+    whole = {k: v for k, v in PoseRegression(half_width=w, lam_global=10.0, lam_cluster=50.0, min_frames=30).fit(
+        *data, n_clusters=K).to_arrays().items() if k != "cluster_half_width"}
+    assert PoseRegression.from_arrays(whole)._cluster_width() == w
+
+
+@pytest.mark.parametrize("c", [-1, 3, 1.0, True])
+def test_bad_cluster_window(data, c):
+    with pytest.raises(InputError, match=r"cluster_half_width: expected None or an integer in \[0, half_width = 2\]"):
+        PoseRegression(half_width=2, cluster_half_width=c).fit(*data, n_clusters=K)

@@ -23,6 +23,11 @@ and the pose ``y_t`` (pitch, yaw, roll in degrees at 60 Hz) is modelled as
   than ``min_frames`` frames for the emotion uses the pooled model
   (``b_k = a``, ``D_k = 0``), and that is recorded.
 
+With ``cluster_half_width = c < w`` the corrections see only the frames
+``t - c ... t + c`` (``D_k`` is fitted on those columns and is zero in the
+others): a cluster has a small share of the emotion's frames, so its
+correction can afford fewer coefficients than the pooled map.
+
 Intercepts are never penalised (the data are centred first), as in
 :class:`sklearn.linear_model.Ridge`. This is the conditional mean of a joint
 Gaussian of (prosody window, pose) per cluster whose cross-covariance is
@@ -155,6 +160,9 @@ class PoseRegression:
         ``a + s (b_k - a)`` and ``D_k`` becomes ``s D_k``. 0 is the pooled map
         alone, 1 the corrections as fitted. Three numbers scale the pitch,
         yaw and roll rows apart.
+    cluster_half_width : int in [0, half_width] or None
+        ``c``: the corrections ``D_k`` use the frames ``t - c ... t + c``
+        only (zero coefficients elsewhere). None (default): the whole window.
 
     Attributes
     ----------
@@ -186,12 +194,13 @@ class PoseRegression:
     _LOOKAHEAD_FIELDS = ("lookahead_coef", "lookahead_intercept")
 
     def __init__(self, *, half_width: int = 15, lam_global: float = 10.0, lam_cluster: float = 3000.0, min_frames: int = 60,
-                 cluster_shrink: float | Sequence[float] = 1.0):
+                 cluster_shrink: float | Sequence[float] = 1.0, cluster_half_width: int | None = None):
         self.half_width = half_width
         self.lam_global = lam_global
         self.lam_cluster = lam_cluster
         self.min_frames = min_frames
         self.cluster_shrink = cluster_shrink
+        self.cluster_half_width = cluster_half_width
 
     def _check_settings(self) -> None:
         _check_int(self.half_width, "half_width", 0)
@@ -201,6 +210,22 @@ class PoseRegression:
             if isinstance(v, bool) or not isinstance(v, numbers.Real) or not np.isfinite(v) or v <= 0:
                 raise InputError(f"{name}: expected a finite ridge penalty > 0, got {v!r}")
         shrink_factors(self.cluster_shrink)
+        self._cluster_width()
+
+    def _cluster_width(self) -> int:
+        """``cluster_half_width`` with None resolved to ``half_width`` (InputError if outside [0, half_width])."""
+        w = _check_int(self.half_width, "half_width", 0)
+        c = self.cluster_half_width
+        if c is None:
+            return w
+        if isinstance(c, bool) or not isinstance(c, numbers.Integral) or not 0 <= c <= w:
+            raise InputError(f"cluster_half_width: expected None or an integer in [0, half_width = {w}], got {c!r}")
+        return int(c)
+
+    def cluster_columns(self) -> slice:
+        """The columns of a stacked window that the corrections ``D_k`` use (frames ``t - c .. t + c``)."""
+        w, c, f = int(self.half_width), self._cluster_width(), int(self.n_features_)
+        return slice((w - c) * f, (w + c + 1) * f)
 
     @property
     def n_window_features(self) -> int:
@@ -256,6 +281,8 @@ class PoseRegression:
         self.n_frames_ = np.zeros((E, K), dtype=np.int64)
         self.pooled_ = np.ones((E, K), dtype=bool)
         w = int(self.half_width)
+        c = self._cluster_width()
+        cols = self.cluster_columns()
         self.lookahead_coef_ = np.zeros((E, w, 3, D))
         self.lookahead_intercept_ = np.zeros((E, w, 3))
         for j, e in enumerate(self.emotions_):
@@ -276,7 +303,8 @@ class PoseRegression:
                     self.cluster_intercept_[j, k] = self.intercept_[j]
                     continue
                 sel = L == k
-                self.cluster_coef_[j, k], self.cluster_intercept_[j, k] = _ridge(X[sel], residual[sel], float(self.lam_cluster))
+                Xk = X[sel] if c == w else np.ascontiguousarray(X[sel][:, cols])
+                self.cluster_coef_[j, k, :, cols], self.cluster_intercept_[j, k] = _ridge(Xk, residual[sel], float(self.lam_cluster))
                 self.pooled_[j, k] = False
         own = ~self.pooled_
         for d, s in enumerate(shrink_factors(self.cluster_shrink)):
@@ -373,7 +401,8 @@ class PoseRegression:
 
     def _predict(self, X: np.ndarray, j: int) -> np.ndarray:
         pooled = X @ self.coef_[j].T  # (T, 3)
-        return pooled[:, None, :] + self.cluster_intercept_[j][None] + np.einsum("td,kqd->tkq", X, self.cluster_coef_[j])
+        cols = self.cluster_columns()  # D_k is zero elsewhere
+        return pooled[:, None, :] + self.cluster_intercept_[j][None] + np.einsum("td,kqd->tkq", X[:, cols], self.cluster_coef_[j][..., cols])
 
     def _blocks(self, z: np.ndarray):
         """``(a, b, stack_window(z)[a:b])`` for blocks of :data:`PREDICT_BLOCK` frames (the same numbers)."""
@@ -398,6 +427,7 @@ class PoseRegression:
         shrink = shrink_factors(self.cluster_shrink)
         out["cluster_shrink"] = np.array(shrink[0]) if _is_one_number(self.cluster_shrink) else np.array(shrink)
         out["n_features"] = np.array(int(self.n_features_), dtype=np.int64)
+        out["cluster_half_width"] = np.array(self._cluster_width(), dtype=np.int64)
         return out
 
     @classmethod
@@ -418,6 +448,11 @@ class PoseRegression:
                     f"pose regression arrays: cluster_shrink must be a number or three, got shape {shrink.shape} of {shrink.dtype}"
                 )
             settings["cluster_shrink"] = shrink.item() if shrink.ndim == 0 else tuple(float(v) for v in shrink)
+        if "cluster_half_width" in arrays:  # absent from arrays written before the setting existed: the whole window
+            try:
+                settings["cluster_half_width"] = np.asarray(arrays["cluster_half_width"]).item()
+            except ValueError:
+                raise FileFormatError("pose regression arrays: cluster_half_width must be a scalar") from None
         self = cls(**settings)
         try:
             self._check_settings()
@@ -445,6 +480,13 @@ class PoseRegression:
         self.n_clusters_, self.n_features_ = int(K), int(n_features)
         for name in ("coef", "intercept", "cluster_coef", "cluster_intercept"):
             setattr(self, name + "_", get[name].astype(np.float64))
+        outside = np.ones(D, dtype=bool)
+        outside[self.cluster_columns()] = False
+        if np.any(self.cluster_coef_[..., outside] != 0):
+            raise FileFormatError(
+                f"pose regression arrays: cluster_coef must be zero outside the cluster window (cluster_half_width = "
+                f"{self._cluster_width()})"
+            )
         self.n_frames_ = get["n_frames"].astype(np.int64)
         self.pooled_ = get["pooled"].astype(bool)
         self.lookahead_coef_ = self.lookahead_intercept_ = None  # absent from arrays written before them
