@@ -182,9 +182,10 @@ def test_decoder_with_full_lag_equals_offline(small_models, clip, mode):
     for row in em:
         dec.feed(row)
     w = model.pose_regression_.half_width
+    zr = model._regression_input(z)  # the pose regression's frames: the prosody and its prominence features
     gam, path, poses = [], [], []
     while dec.ready(True):
-        pose, c, g = dec.step(lambda t, hi: z[np.clip(np.arange(t - w, t + w + 1), 0, hi)])
+        pose, c, g = dec.step(lambda t, hi: zr[np.clip(np.arange(t - w, t + w + 1), 0, hi)])
         gam.append(g), path.append(c), poses.append(pose)
     comp = model.composite(e)
     np.testing.assert_allclose(np.array(gam), comp.forward_backward(em).cluster_posteriors, atol=1e-9)
@@ -200,6 +201,7 @@ def test_decoder_lag_matters(small_models, clip):
     e = _emotion(model)
     z = model.normalize_prosody(extract_prosody(clip, sex="female").features)
     em = model.hmms_.emission_log_likelihood(z, e)
+    zr = model._regression_input(z)
     out = {}
     for lag in (0, 200):
         dec = FixedLagDecoder(model, e, lag=lag, mode="map", rng=None, start=0)
@@ -207,7 +209,7 @@ def test_decoder_lag_matters(small_models, clip):
         for j, row in enumerate(em):
             dec.feed(row)
             while dec.ready(j == len(em) - 1):
-                rows.append(dec.step(lambda t, hi: z[np.clip(np.arange(t - 15, t + 16), 0, hi)])[2])
+                rows.append(dec.step(lambda t, hi: zr[np.clip(np.arange(t - 15, t + 16), 0, hi)])[2])
         out[lag] = np.array(rows)
     assert np.abs(out[0] - out[200]).max() > 1e-3  # filtering is not smoothing
 

@@ -114,6 +114,10 @@ def test_model_from_another_version_is_refused(fitted, tmp_path):
     ("lam_cluster", 1.0, "do not describe the pose regression arrays"),
     ("cluster_shrink", 0.5, "do not describe the pose regression arrays"),
     ("cluster_shrink", 2.0, "settings.cluster_shrink: expected a number in"),
+    ("cluster_window", 3, "do not describe the pose regression arrays"),
+    ("cluster_window", 16, r"settings.cluster_window: expected None .* or an integer in \[0, window = 15\], got 16"),
+    ("prominence", [], "do not describe the pose regression arrays"),
+    ("prominence", [0.5, -1.0], "settings.prominence: expected time constants > 0"),
 ])
 def test_hand_edited_settings_are_refused_on_load(fitted, key, value, match):
     meta, arrays = fitted.to_arrays()
@@ -159,6 +163,41 @@ def test_default_cluster_shrink_halves_the_pitch_corrections(fitted):
     assert old._method_cluster_shrink() == 1.0 and old.pose_regression_.cluster_shrink == 1.0
 
 
+def test_default_regression_input_has_prominence_and_the_corrections_see_one_frame(fitted, paper):
+    """The regression method's defaults: the pose regression's frames carry the local-prominence features
+    (12 columns) and its cluster corrections see the current frame only; model.json records both resolved;
+    the paper's method has neither."""
+    from bayeshead.features.prominence import DEFAULT_TIME_CONSTANTS
+    from bayeshead.synthesis.synthesizer import REGRESSION_CLUSTER_WINDOW
+
+    assert fitted.prominence is None and fitted.cluster_window is None and REGRESSION_CLUSTER_WINDOW == 0
+    assert fitted._method_prominence() == DEFAULT_TIME_CONSTANTS
+    reg = fitted.pose_regression_
+    assert reg.n_features_ == 6 + 2 * len(DEFAULT_TIME_CONSTANTS) and reg._cluster_width() == 0
+    assert reg.cluster_columns() == slice(15 * reg.n_features_, 16 * reg.n_features_)
+    settings = fitted.to_arrays()[0]["settings"]
+    assert settings["prominence"] == list(DEFAULT_TIME_CONSTANTS) and settings["cluster_window"] == 0
+    assert paper._method_prominence() == () and not hasattr(paper, "pose_regression_")
+
+
+def test_a_regression_folder_from_before_prominence_loads_as_fitted(demo_split):
+    """A regression folder written before prominence and cluster_window existed (neither in its settings,
+    no cluster_half_width array) was fitted on the prosody alone with corrections on the whole window: it
+    loads as such and synthesizes bit for bit as the model it was saved from."""
+    train = demo_split[1].select(sentence=demo_split[1].sentences[:6], emotion=["neutral", "anger"])
+    before = HeadMotionSynthesizer(n_clusters=6, prominence=(), cluster_window=15, rng=0).fit(train)
+    meta, arrays = before.to_arrays()
+    meta = json.loads(json.dumps(meta))
+    del meta["settings"]["prominence"], meta["settings"]["cluster_window"]
+    arrays = {k: v for k, v in arrays.items() if k != "pose_cluster_half_width"}
+    old = HeadMotionSynthesizer.from_arrays(meta, arrays)
+    assert old._method_prominence() == () and old._method_cluster_window() == 15
+    assert old.pose_regression_.n_features_ == 6
+    u = train[0]
+    a = before.synthesize(u.prosody, u.emotion, speaker=u.speaker, rng=2).angles
+    assert old.synthesize(u.prosody, u.emotion, speaker=u.speaker, rng=2).angles.tobytes() == a.tobytes()
+
+
 @pytest.mark.reproducibility
 def test_a_model_saved_before_the_methods_loads_as_the_paper_method(paper, corpus, tmp_path):
     """Format version 1: no method, insertion, key step or regression settings, no per-emotion arrays."""
@@ -166,7 +205,7 @@ def test_a_model_saved_before_the_methods_loads_as_the_paper_method(paper, corpu
 
     meta, arrays = paper.to_arrays()
     for name in ("method", "insertion", "key_step", "window", "lam_global", "lam_cluster", "min_cluster_frames",
-                 "cluster_shrink"):
+                 "cluster_shrink", "cluster_window", "prominence"):
         del meta["settings"][name]
     arrays = {k: v for k, v in arrays.items() if k not in ("insertion", "segment_rate", "decoded_segment_rate")}
     (tmp_path / "old").mkdir()
@@ -224,8 +263,10 @@ def test_insertion_gives_the_recordings_segment_rate_on_the_training_sentences(f
 
 
 def test_the_base_pose_is_the_posterior_weighted_regression(fitted, corpus):
-    """method="regression": Y (60 Hz) = sum_k gamma_tk E[y | x_t, k], held over each pair of 120 Hz frames;
-    alpha = 0 gives the SQUAD of Y's key frames; the noise is coloured by the Viterbi path."""
+    """method="regression": Y (60 Hz) = sum_k gamma_tk E[y | x_t, k], x_t the window of the prosody and its
+    prominence features, held over each pair of 120 Hz frames; alpha = 0 gives the SQUAD of Y's key frames;
+    the noise is coloured by the Viterbi path."""
+    from bayeshead.features.prominence import DEFAULT_TIME_CONSTANTS, with_prominence
     from bayeshead.synthesis.squad import _squad_euler
 
     u = corpus[7]
@@ -233,7 +274,7 @@ def test_the_base_pose_is_the_posterior_weighted_regression(fitted, corpus):
     z = fitted.normalize_prosody(u.prosody, speaker=u.speaker)
     comp = fitted.composite(u.emotion)
     gamma = comp.forward_backward(fitted.hmms_.emission_log_likelihood(z, u.emotion)).cluster_posteriors
-    per = fitted.pose_regression_.predict(z, u.emotion)
+    per = fitted.pose_regression_.predict(with_prominence(z, DEFAULT_TIME_CONSTANTS), u.emotion)
     y60 = np.sum(gamma[:, :, None] * per, axis=1)
     np.testing.assert_allclose(syn.trajectory.mean_path[::2], y60, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(syn.trajectory.mean_path[1::2], syn.trajectory.mean_path[::2])

@@ -88,6 +88,19 @@ def positive_float(text: str) -> float:
     return value
 
 
+def time_constants(text: str) -> tuple[float, ...]:
+    """--prominence: comma-separated time constants > 0 in seconds, or ``none`` (no features)."""
+    if text.strip().lower() == "none":
+        return ()
+    parts = [t.strip() for t in text.split(",")]
+    if any(not t for t in parts):
+        raise argparse.ArgumentTypeError(f"expected comma-separated seconds > 0 (e.g. 0.25,0.5,1) or none, got {text!r}")
+    return tuple(positive_float(t) for t in parts)
+
+
+time_constants.__name__ = "seconds > 0 (comma-separated) or none"
+
+
 def fraction(text: str) -> float:
     value = _number(text, float)
     if not 0 < value < 1:

@@ -206,6 +206,8 @@ def cmd_fit(args) -> int:
         covariance_type=args.covariance,
         alpha=args.alpha,
         cluster_shrink=args.cluster_shrink,
+        cluster_window=args.cluster_window,
+        prominence=args.prominence,
         rng=args.seed,
     )
     options = {"n_clusters": "--clusters", "n_states": "--states", "n_mixtures": "--mixtures", "alpha": "--alpha"}
@@ -579,6 +581,17 @@ def register(sub) -> None:
         help="regression method: scale of the per-cluster corrections of the pose regression toward its pooled "
         "map, in [0, 1], one for all angles or pitch,yaw,roll (0: the pooled map alone, 1: as fitted; "
         "default 0.5,1,1: the pitch corrections halved)",
+    )
+    p.add_argument(
+        "--cluster-window", type=T.bounded_int(0, 15), default=None, metavar="C",
+        help="regression method: the per-cluster corrections see the prosody frames t-C..t+C (60 Hz; "
+        "default 0: the current frame; 15: the pooled map's whole window)",
+    )
+    p.add_argument(
+        "--prominence", type=T.time_constants, default=None, metavar="TAUS",
+        help="regression method: time constants in seconds of the local-prominence features (F0 and energy "
+        "minus their moving averages) added to the pose regression's prosody window, or none "
+        "(default 0.25,0.5,1)",
     )
     p.add_argument(
         "--test-fraction", type=T.unit_interval_open_right, default=0.25, metavar="F",

@@ -71,7 +71,8 @@ class FixedLagDecoder:
             self.coef, intercept = reg.lookahead_map(emotion, self.lag)
             # b_k carries the full map's intercept a: swap in the visible-window map's
             self.ci = reg.cluster_intercept_[j] + (intercept - reg.intercept_[j])
-            self.cc = reg.cluster_coef_[j]
+            self.cols = reg.cluster_columns()  # the corrections D_k are zero outside these columns
+            self.cc = np.ascontiguousarray(reg.cluster_coef_[j][..., self.cols])
         self.start = self.next_out = self.n_in = int(start)
         self.em: list[np.ndarray] = []  # emissions of frames next_out .. n_in - 1
         self.alpha: list[np.ndarray] = []  # normalised filtered log messages, same frames
@@ -134,8 +135,9 @@ class FixedLagDecoder:
     def step(self, z_window) -> tuple[np.ndarray, int]:
         """Output the next frame: (base pose (3,) in degrees, cluster).
 
-        ``z_window(t, hi)`` returns the z-normalised prosody rows of the
-        regression window of frame ``t`` with frames after ``hi`` held.
+        ``z_window(t, hi)`` returns the pose regression's rows (z-normalised
+        prosody, and its prominence features if the model has them) of the
+        window of frame ``t`` with frames after ``hi`` held.
         """
         t = self.next_out
         hi = min(t + self.lag, self.n_in - 1)
@@ -169,7 +171,7 @@ class FixedLagDecoder:
         cluster = state // self.S
         if self.regression:
             x = z_window(t, hi).ravel()
-            per = (x @ self.coef.T)[None, :] + self.ci + np.einsum("d,kqd->kq", x, self.cc)
+            per = (x @ self.coef.T)[None, :] + self.ci + np.einsum("d,kqd->kq", x[self.cols], self.cc)
             pose = gamma @ per if self.mode == "map" else per[cluster]
         else:
             pose = self.model.means_[cluster]

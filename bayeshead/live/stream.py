@@ -40,12 +40,15 @@ from bayeshead._errors import BayesheadWarning, InputError
 from bayeshead._random import as_generator
 from bayeshead.bayes.sampler import MODES
 from bayeshead.data.corpus import MOTION_RATE, PROSODY_FEATURES, PROSODY_RATE
+from bayeshead.features.prominence import RunningProminence
 from bayeshead.features.prosody import _positive_hz, _sex_range
 from bayeshead.live._decoder import FixedLagDecoder
 from bayeshead.live._prosody import DEFAULT_RANGE, DERIVATIVE_FRAMES, PRAAT_MARGIN_S, LiveProsody, _History, start_stats
 from bayeshead.live._trajectory import LiveTrajectory
 from bayeshead.models._composite_kernels import use_numba
 from bayeshead.synthesis._options import _check_alpha
+
+N_PROSODY = len(PROSODY_FEATURES)  # the HMMs' columns of the stream's frames (the pose regression's may have more)
 
 HOP_S = 0.01
 """Audio between two processing steps (s): one Praat run, the frames it makes final."""
@@ -179,6 +182,8 @@ class HeadMotionStream:
         prior = start_stats(model, self._emotion)
         self.prosody = LiveProsody(self.sample_rate, floor, ceiling, prior, float(prior.mean[PROSODY_FEATURES.index("f0")]))
         self.trajectory_step = self.step
+        # the pose regression's frames carry the local-prominence features of the model (none for the paper's method)
+        self.prominence = RunningProminence(model._method_prominence())
         self._warned_clip = False
         self.record = None  # a list to collect (raw features) for diagnostics
         self.reset()
@@ -204,7 +209,8 @@ class HeadMotionStream:
         self.next_t = 0  # next 60 Hz frame of the base pose
         self.flushed = False
         w = int(getattr(getattr(self.model, "pose_regression_", None), "half_width", 0) or 0)
-        self.z = _History(len(PROSODY_FEATURES), w + self.lag + 64)
+        self.prominence.reset()
+        self.z = _History(self.prominence.n_features, w + self.lag + 64)
         self.branches = [self._branch(self._emotion, 0, 0)]
         self.traj = LiveTrajectory(self.model.covariances_, self.step, self.rng, engine=self.engine)
         self.gain_schedule = [(0, 1, self.user_gains.copy())]
@@ -308,11 +314,11 @@ class HeadMotionStream:
         z = self.prosody.advance(pos, final_frames=n60)
         if self.record is not None and z.shape[0]:
             self.record.append(z)
-        self.z.append(z)
+        self.z.append(self.prominence.update(z))
         for b in self.branches:
             dec = b["decoder"]
             for j in range(dec.n_in, self.z.end):
-                dec.feed(self.model.hmms_.emission_log_likelihood(self.z.get(j, j + 1), b["emotion"])[0])
+                dec.feed(self.model.hmms_.emission_log_likelihood(self.z.get(j, j + 1)[:, :N_PROSODY], b["emotion"])[0])
         while True:
             active = [b for b in self.branches if b["start"] <= self.next_t]
             if not all(b["decoder"].next_out == self.next_t and b["decoder"].ready(final) > 0 for b in active):

@@ -56,6 +56,7 @@ from bayeshead.analysis.cca import motion_at_prosody_rate
 from bayeshead.data.corpus import MOTION_RATE, PROSODY_FEATURES, PROSODY_RATE, Corpus
 from bayeshead.data.emotions import EMOTIONS, normalize_emotion
 from bayeshead.features.normalize import normalize, prosody_stats
+from bayeshead.features.prominence import DEFAULT_TIME_CONSTANTS, check_time_constants, with_prominence
 from bayeshead.models.bigram import BigramModel
 from bayeshead._parallel import check_n_jobs
 from bayeshead.models.cluster_hmm import ClusterHMMSet
@@ -77,6 +78,10 @@ REGRESSION_KEY_STEP = 10
 REGRESSION_CLUSTER_SHRINK = (0.5, 1.0, 1.0)
 """Default ``cluster_shrink`` (pitch, yaw, roll): the pitch rows of the pose regression's cluster
 corrections halved toward the pooled map (docs/method/model.md has the measurements)."""
+
+REGRESSION_CLUSTER_WINDOW = 0
+"""Default ``cluster_window``: the pose regression's cluster corrections see the current prosody
+frame only, while the pooled map sees the whole window (docs/method/model.md has the measurements)."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -181,6 +186,18 @@ class HeadMotionSynthesizer:
         :class:`~bayeshead.models.pose_regression.PoseRegression`). None
         (default): :data:`REGRESSION_CLUSTER_SHRINK`, the pitch corrections
         halved.
+    cluster_window : int in [0, window] or None
+        ``method="regression"``: half width of the frames the per-cluster
+        corrections see (``cluster_half_width`` of
+        :class:`~bayeshead.models.pose_regression.PoseRegression`). None
+        (default): :data:`REGRESSION_CLUSTER_WINDOW`, the current frame only.
+    prominence : sequence of float, or None
+        ``method="regression"``: time constants (s) of the local-prominence
+        features (:mod:`bayeshead.features.prominence`: F0 and energy minus
+        their causal moving averages) added to every frame of the pose
+        regression's window; the HMMs do not see them. ``()``: the prosody
+        window alone. None (default):
+        :data:`~bayeshead.features.prominence.DEFAULT_TIME_CONSTANTS`.
     pseudo_count : float
         Dirichlet pseudo-count of the bigram estimates.
     max_iter, tol : int, float
@@ -234,6 +251,8 @@ class HeadMotionSynthesizer:
         lam_cluster: float = 3000.0,
         min_cluster_frames: int = 60,
         cluster_shrink: float | tuple | None = None,
+        cluster_window: int | None = None,
+        prominence=None,
         pseudo_count: float = 0.5,
         max_iter: int = 100,
         tol: float = 1e-4,
@@ -254,6 +273,8 @@ class HeadMotionSynthesizer:
         self.lam_cluster = lam_cluster
         self.min_cluster_frames = min_cluster_frames
         self.cluster_shrink = cluster_shrink
+        self.cluster_window = cluster_window
+        self.prominence = prominence
         self.pseudo_count = pseudo_count
         self.max_iter = max_iter
         self.tol = tol
@@ -284,6 +305,13 @@ class HeadMotionSynthesizer:
             raise InputError(f"min_cluster_frames: expected an integer >= 1 (60 Hz frames), got {self.min_cluster_frames!r}")
         if self.cluster_shrink is not None:
             shrink_factors(self.cluster_shrink)
+        if self.cluster_window is not None and not (_is_int(self.cluster_window, 0) and self.cluster_window <= self.window):
+            raise InputError(
+                f"cluster_window: expected None (the method's default) or an integer in [0, window = {self.window}], "
+                f"got {self.cluster_window!r}"
+            )
+        if self.prominence is not None:
+            check_time_constants(self.prominence)
 
     def _method_insertion(self):
         """``insertion`` with None resolved: "auto" or a float."""
@@ -296,6 +324,20 @@ class HeadMotionSynthesizer:
         if self.cluster_shrink is None:
             return REGRESSION_CLUSTER_SHRINK
         return float(self.cluster_shrink) if _is_real(self.cluster_shrink) else shrink_factors(self.cluster_shrink)
+
+    def _method_cluster_window(self) -> int:
+        """``cluster_window`` with None resolved (never wider than ``window``)."""
+        return min(REGRESSION_CLUSTER_WINDOW, int(self.window)) if self.cluster_window is None else int(self.cluster_window)
+
+    def _method_prominence(self) -> tuple[float, ...]:
+        """``prominence`` with None resolved: the time constants (s), ``()`` for none (always ``()`` for the paper's method)."""
+        if self.method != "regression":
+            return ()
+        return DEFAULT_TIME_CONSTANTS if self.prominence is None else check_time_constants(self.prominence)
+
+    def _regression_input(self, z) -> np.ndarray:
+        """The pose regression's frames: normalised prosody, with the prominence features if the method has them."""
+        return with_prominence(z, self._method_prominence())
 
     def _method_key_step(self) -> int:
         if self.key_step is None:
@@ -372,8 +414,9 @@ class HeadMotionSynthesizer:
             self.pose_regression_ = PoseRegression(
                 half_width=self.window, lam_global=self.lam_global, lam_cluster=self.lam_cluster,
                 min_frames=self.min_cluster_frames, cluster_shrink=self._method_cluster_shrink(),
+                cluster_half_width=self._method_cluster_window(),
             ).fit(
-                prosody,
+                [self._regression_input(z) for z in prosody],
                 [motion_at_prosody_rate(u.motion)[: seg.n_frames] for u, seg in zip(corpus, segs)],
                 [np.repeat(seg.labels, seg.lengths) for seg in segs],
                 emos,
@@ -554,7 +597,7 @@ class HeadMotionSynthesizer:
             poses = self.means_[path]
         else:
             gamma = comp.forward_backward(log_em).cluster_posteriors
-            poses = upsample_poses(self.pose_regression_.predict_weighted(z, e, gamma), n_frames)
+            poses = upsample_poses(self.pose_regression_.predict_weighted(self._regression_input(z), e, gamma), n_frames)
         return BaseTrajectory(dec.clusters, path, poses, float(dec.log_prob))
 
     def cluster_poses(self, prosody, emotion, clusters_60, *, speaker=None) -> np.ndarray:
@@ -588,7 +631,7 @@ class HeadMotionSynthesizer:
             )
         if self.method == "paper":
             return self.means_[c]
-        per = self.pose_regression_.predict(z, e)  # (T', K, 3)
+        per = self.pose_regression_.predict(self._regression_input(z), e)  # (T', K, 3)
         return per[np.arange(z.shape[0]), c]
 
     def synthesize(self, prosody, emotion, *, speaker=None, alpha=None, n_frames=None, rng=None) -> Synthesis:
@@ -662,6 +705,8 @@ class HeadMotionSynthesizer:
             "lam_cluster": float(self.lam_cluster),
             "min_cluster_frames": int(self.min_cluster_frames),
             "cluster_shrink": _json_shrink(self._method_cluster_shrink()),
+            "cluster_window": self._method_cluster_window(),
+            "prominence": [float(t) for t in self._method_prominence()],
             "pseudo_count": float(self.pseudo_count),
             "max_iter": int(self.max_iter),
             "tol": float(self.tol),
