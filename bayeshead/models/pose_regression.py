@@ -55,9 +55,10 @@ from bayeshead.data.emotions import EMOTIONS, normalize_emotion
 
 __all__ = ["PREDICT_BLOCK", "PoseRegression", "shrink_factors", "stack_window", "upsample_poses"]
 
-PREDICT_BLOCK = 8192
-"""Frames (60 Hz, 2.3 min) predicted at a time: longer prosody is predicted block by block, so
-that its stacked windows ((2 w + 1) F floats a frame, 1.5 kB at w = 15) are never held whole."""
+PREDICT_BLOCK = 4096
+"""Frames (60 Hz, 68 s) predicted at a time: longer prosody is predicted block by block, so
+that its stacked windows ((2 w + 1) F floats a frame, 3 kB at w = 15 with the 12 features of the
+default regression) are never held whole."""
 
 
 def stack_window(features, half_width: int) -> np.ndarray:
