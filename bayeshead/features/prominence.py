@@ -29,7 +29,7 @@ from bayeshead.data.corpus import PROSODY_FEATURES, PROSODY_RATE
 __all__ = ["DEFAULT_TIME_CONSTANTS", "RunningProminence", "check_time_constants", "prominence_features", "with_prominence"]
 
 DEFAULT_TIME_CONSTANTS = (0.25, 0.5, 1.0)
-"""Time constants (s) of ``bayeshead fit --prominence``: a syllable, a foot, a short phrase."""
+"""Time constants (s) of the regression method's default (``bayeshead fit --prominence``): a syllable, a foot, a short phrase."""
 
 _COLUMNS = (PROSODY_FEATURES.index("f0"), PROSODY_FEATURES.index("energy"))
 
