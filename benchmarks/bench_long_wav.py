@@ -4,6 +4,7 @@ usage::
 
     python benchmarks/bench_long_wav.py MODEL                 # 30 min of audio (~40 s on 2 cores)
     python benchmarks/bench_long_wav.py MODEL --minutes 5
+    python benchmarks/bench_long_wav.py MODEL --engine numba  # synth --engine (default: synth's own)
 
 The WAV is the shipped CREMA-D clip 1002_DFA_NEU_XX.wav tiled to the length, in a temporary
 folder. The command runs in a fresh process (``bayeshead.cli.main`` with ``synth MODEL --wav ...
@@ -53,6 +54,7 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="benchmarks/bench_long_wav.py", description=__doc__.split("\n\n")[0])
     p.add_argument("model", type=Path, help="a fitted model folder (bayeshead fit ...)")
     p.add_argument("--minutes", type=float, default=30.0, help="length of the audio (default 30)")
+    p.add_argument("--engine", choices=("auto", "numba", "numpy"), default=None, help="synth --engine (default: synth's default for --wav, numpy)")
     p.add_argument("--child", nargs=argparse.REMAINDER, default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.child is not None:
@@ -62,6 +64,8 @@ def main(argv=None) -> int:
         wav = Path(tmp) / f"long_{args.minutes:g}min.wav"
         _make_wav(wav, args.minutes)
         cli = ["synth", str(args.model), "--wav", str(wav), "--emotion", "neutral", "-o", str(Path(tmp) / "out"), "--no-plot"]
+        if args.engine is not None:
+            cli += ["--engine", args.engine]
         proc = subprocess.run([sys.executable, __file__, str(args.model), "--child", *cli], capture_output=True, text=True, check=False)
         if proc.returncode != 0:
             print(proc.stderr[-2000:], file=sys.stderr)
@@ -69,7 +73,8 @@ def main(argv=None) -> int:
         r = json.loads(proc.stdout.strip().splitlines()[-1])
     mib, mb = r["max_rss_bytes"] / 2**20, r["max_rss_bytes"] / 1e6
     verdict = ("met" if mb <= TARGET_MB else "missed") if args.minutes == 30 else "applies to 30 min"
-    print(f"{args.minutes:g} min of audio: synth --wav in {r['total_s']:.1f} s, peak RSS {mib:.0f} MiB = {mb:.0f} MB "
+    engine = "" if args.engine is None else f" --engine {args.engine}"
+    print(f"{args.minutes:g} min of audio: synth --wav{engine} in {r['total_s']:.1f} s, peak RSS {mib:.0f} MiB = {mb:.0f} MB "
           f"(target {TARGET_MB:g} MB for 30 min: {verdict})")
     return 0
 

@@ -23,6 +23,7 @@ from bayeshead.bayes.calibration import (
     Prior,
     calibrate,
     load_calibration,
+    load_calibration_draws,
     sample_posterior,
     synthetic_log_likelihood,
     to_theta,
@@ -458,6 +459,23 @@ def test_calibrate_result_and_files(small, tmp_path):
         load_calibration(other)
     with pytest.raises(FileFormatError, match="no such"):
         load_calibration(tmp_path / "missing.nc")
+    # the light reader (h5py only) gives the same draws and refuses the same files
+    light = load_calibration_draws(path, model_id="model-a")
+    assert light.emotions == cal.emotions
+    assert light.draws("neutral").tobytes() == draws.tobytes()
+    with pytest.raises(InputError, match="no calibration"):
+        light.draws("anger")
+    with pytest.raises(FileFormatError, match="belongs to another model"):
+        load_calibration_draws(path, model_id="model-b")
+    with pytest.raises(FileFormatError, match="not a bayeshead calibration"):
+        load_calibration_draws(other)
+    with pytest.raises(FileFormatError, match="no such"):
+        load_calibration_draws(tmp_path / "missing.nc")
+    junk = tmp_path / "junk.nc"
+    junk.write_bytes(b"not HDF5 at all")
+    for reader in (load_calibration, load_calibration_draws):
+        with pytest.raises(FileFormatError, match="not a readable calibration file"):
+            reader(junk)
 
     js = cal.to_json_dict()
     json.dumps(js, allow_nan=False)  # plain JSON types

@@ -203,6 +203,43 @@ def test_synth_from_wav(model_dir, tmp_path):
     assert r.returncode == 1 and "--emotion is required" in r.stderr
 
 
+def test_synth_wav_engines(model_dir, tmp_path):
+    """synth --wav runs numpy's loops by default and never imports numba (its compiler is about 100 MB of a
+    long file's 400 MB); --engine numba gives the same takes to the CSV's precision, MAP and sampled."""
+    from scipy.io import wavfile
+
+    sr = 16000
+    t = np.arange(3 * sr) / sr
+    f0 = 160 + 50 * np.sin(2 * np.pi * 0.9 * t)
+    voiced = (np.sin(2 * np.pi * 1.3 * t) > -0.3).astype(float)
+    x = 0.25 * voiced * np.sin(2 * np.pi * np.cumsum(f0) / sr) * (1 + 0.5 * np.sin(2 * np.pi * 3.1 * t))
+    wav = tmp_path / "s.wav"
+    wavfile.write(wav, sr, (x * 32767).astype(np.int16))
+    code = (
+        "import sys\n"
+        "from bayeshead.cli import main\n"
+        "code = main(sys.argv[1:])\n"
+        "print(code, 'numba' in sys.modules, 'llvmlite' in sys.modules)\n"
+    )
+    for takes in ("1", "2"):
+        got = {}
+        for engine in ("default", "numba"):
+            out = tmp_path / f"o_{engine}_{takes}"
+            argv = ["synth", str(model_dir), "--wav", str(wav), "--emotion", "anger", "--takes", takes, "--no-plot",
+                    "-o", str(out)] + ([] if engine == "default" else ["--engine", engine])
+            r = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, timeout=300)
+            assert r.returncode == 0, r.stderr
+            status, numba_loaded, llvm_loaded = r.stdout.split()[-3:]
+            assert status == "0" and (numba_loaded, llvm_loaded) == (("False", "False") if engine == "default" else ("True", "True"))
+            got[engine] = [np.loadtxt(out / f"take_{i}.csv", delimiter=",", skiprows=1) for i in range(int(takes))]
+        for a, b in zip(got["default"], got["numba"]):
+            np.testing.assert_allclose(a, b, atol=1e-5)
+        if takes == "2":
+            assert np.abs(got["numba"][0] - got["numba"][1]).max() > 0.01  # sampled takes differ
+    r = run_cli("synth", model_dir, "--wav", wav, "--emotion", "anger", "--engine", "cuda", "-o", tmp_path / "bad")
+    assert r.returncode == 2 and "--engine" in r.stderr
+
+
 def test_synth_preview(model_dir, tmp_path):
     from bayeshead.demo import SHIPPED_CORPUS
 

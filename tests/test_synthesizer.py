@@ -47,6 +47,28 @@ def test_synthesis_shapes_and_determinism(fitted, corpus):
     assert np.array_equal(z1, z2)
 
 
+@pytest.mark.parametrize("which", ["fitted", "paper"])
+def test_engines_agree(which, corpus, request):
+    """engine="numpy" and "numba" (decoder and SQUAD loops): the same MAP path and sampled paths, the same
+    angles to rounding (the arithmetic differs in order only: well below 1e-9 degrees on 10-degree motion)."""
+    from bayeshead.models.composite import HAVE_NUMBA
+
+    if not HAVE_NUMBA:
+        pytest.skip("numba is not installed")
+    model = request.getfixturevalue(which)
+    for u in list(corpus)[:8]:
+        a = model.synthesize(u.prosody, u.emotion, rng=1, engine="numpy")
+        b = model.synthesize(u.prosody, u.emotion, rng=1, engine="numba")
+        assert np.array_equal(a.clusters, b.clusters)
+        np.testing.assert_allclose(a.angles, b.angles, rtol=0, atol=1e-9)
+        ta = model.sample(u.prosody, u.emotion, 3, rng=2, engine="numpy")
+        tb = model.sample(u.prosody, u.emotion, 3, rng=2, engine="numba")
+        assert np.array_equal(ta.clusters_60, tb.clusters_60)
+        np.testing.assert_allclose(ta.angles, tb.angles, rtol=0, atol=1e-9)
+    with pytest.raises(InputError, match="engine"):
+        model.synthesize(u.prosody, u.emotion, engine="cuda")
+
+
 def test_decoding_stays_on_the_emotions_support(fitted, corpus):
     for e in fitted.emotions_:
         keep = fitted.support(e)

@@ -335,12 +335,7 @@ class Calibration:
         return float(self.idata.sample_stats["acceptance_fraction"].sel(emotion=self._name(emotion)).mean())
 
     def _name(self, emotion) -> str:
-        from bayeshead.data.emotions import normalize_emotion
-
-        e = normalize_emotion(emotion, where="emotion")
-        if e not in self.emotions:
-            raise InputError(f"emotion: no calibration for {e!r}; calibrated: {', '.join(self.emotions)}")
-        return e
+        return _calibrated_name(self.emotions, emotion)
 
     def summary(self) -> dict:
         """Per emotion, per parameter: mean, q05, q95, r_hat, ess_bulk, ess_tail, autocorr_time.
@@ -471,6 +466,112 @@ class Calibration:
         return path
 
 
+def _calibrated_name(emotions: tuple, emotion) -> str:
+    from bayeshead.data.emotions import normalize_emotion
+
+    e = normalize_emotion(emotion, where="emotion")
+    if e not in emotions:
+        raise InputError(f"emotion: no calibration for {e!r}; calibrated: {', '.join(emotions)}")
+    return e
+
+
+def _check_file_attrs(path: Path, attrs: dict, model_id: str | None) -> None:
+    """The posterior group's tags: a bayeshead calibration, of this format version and (if given) this model."""
+    if attrs.get("bayeshead_file") != FILE_KIND:
+        raise FileFormatError(f"{path}: not a bayeshead calibration file (bayeshead_file={attrs.get('bayeshead_file')!r})")
+    if int(attrs.get("format_version", -1)) != FORMAT_VERSION:
+        raise FileFormatError(f"{path}: calibration format version {attrs.get('format_version')!r}; this bayeshead reads {FORMAT_VERSION}")
+    stored = attrs.get("model_id")
+    if model_id is not None and stored != model_id:
+        raise FileFormatError(f"{path}: calibration posterior belongs to another model (file: {stored!r}, model: {model_id!r})")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CalibrationDraws:
+    """The posterior draws of a stored calibration, read without arviz (:func:`load_calibration_draws`).
+
+    What synthesis, evaluation and the live stream take from a calibration:
+    :meth:`draws` equals :meth:`Calibration.draws` of the same file, value
+    for value.
+
+    Attributes
+    ----------
+    emotions : tuple of str
+    samples : dict
+        Emotion -> ``(n_walkers * n_draws, 4)`` array: alpha, gain_pitch,
+        gain_yaw, gain_roll.
+    """
+
+    emotions: tuple
+    samples: dict
+
+    def draws(self, emotion) -> np.ndarray:
+        """Flattened posterior draws ``(n_walkers * n_draws, 4)``: alpha, gain_pitch, gain_yaw, gain_roll."""
+        return self.samples[_calibrated_name(self.emotions, emotion)]
+
+
+def _attr(value):
+    """An HDF5 attribute as a plain value: bytes -> str, a one-element array -> its element."""
+    if isinstance(value, bytes):
+        return value.decode()
+    if isinstance(value, np.ndarray) and value.size == 1:
+        return value.reshape(()).item()
+    return value
+
+
+def load_calibration_draws(path, *, model_id: str | None = None) -> CalibrationDraws:
+    """The posterior draws of a calibration file, read with h5py only.
+
+    :func:`load_calibration` reads the whole InferenceData through arviz,
+    whose imports (xarray, pandas, matplotlib, ...) take about 230 MB; a
+    process that only synthesizes needs the draws. The same checks as
+    :func:`load_calibration` apply.
+
+    Parameters
+    ----------
+    path : path-like
+        A file written by :meth:`Calibration.to_netcdf`.
+    model_id : str, optional
+        The id of the model it must belong to.
+
+    Raises
+    ------
+    FileFormatError
+        Missing or unreadable file, not a bayeshead calibration, another
+        format version, a posterior of another model, or a variable whose
+        dimensions are not (chain, draw, emotion).
+    """
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileFormatError(f"{path}: no such calibration file")
+    try:
+        with h5py.File(path, "r") as f:
+            post = f["posterior"] if "posterior" in f else None
+            attrs = {} if post is None else {k: _attr(v) for k, v in post.attrs.items()}
+            _check_file_attrs(path, attrs, model_id)
+            emotions = tuple(_attr(e) for e in post["emotion"][()])
+            missing = [p for p in PARAMETERS if p not in post]
+            if missing:
+                raise KeyError(f"posterior variables {missing}")
+            columns = []
+            for p in PARAMETERS:
+                ds = post[p]
+                dims = tuple(d[0].name.rsplit("/", 1)[-1] if len(d) else "" for d in ds.dims)
+                if dims != ("chain", "draw", "emotion") or ds.shape[2] != len(emotions):
+                    raise ValueError(f"{p}: dimensions {dims} of shape {ds.shape}, expected (chain, draw, emotion)")
+                columns.append(np.asarray(ds[()], dtype=float))
+    except FileFormatError:
+        raise
+    except (KeyError, ValueError, TypeError) as exc:
+        raise FileFormatError(f"{path}: incomplete calibration file ({type(exc).__name__}: {exc})") from None
+    except Exception as exc:  # h5py raises OSError for a file that is not HDF5, ...
+        raise FileFormatError(f"{path}: not a readable calibration file ({type(exc).__name__}: {exc})") from None
+    samples = {e: np.stack([c[:, :, j].ravel() for c in columns], axis=1) for j, e in enumerate(emotions)}
+    return CalibrationDraws(emotions=emotions, samples=samples)
+
+
 def load_calibration(path, *, model_id: str | None = None) -> Calibration:
     """Read a calibration written by :meth:`Calibration.to_netcdf`.
 
@@ -498,13 +599,7 @@ def load_calibration(path, *, model_id: str | None = None) -> Calibration:
         attrs = dict(idata.posterior.attrs) if "posterior" in idata.groups() else {}
     except Exception as exc:  # h5py/h5netcdf/arviz raise OSError, KeyError, AttributeError, ...
         raise FileFormatError(f"{path}: not a readable calibration file ({type(exc).__name__}: {exc})") from None
-    if attrs.get("bayeshead_file") != FILE_KIND:
-        raise FileFormatError(f"{path}: not a bayeshead calibration file (bayeshead_file={attrs.get('bayeshead_file')!r})")
-    if int(attrs.get("format_version", -1)) != FORMAT_VERSION:
-        raise FileFormatError(f"{path}: calibration format version {attrs.get('format_version')!r}; this bayeshead reads {FORMAT_VERSION}")
-    stored = attrs.get("model_id")
-    if model_id is not None and stored != model_id:
-        raise FileFormatError(f"{path}: calibration posterior belongs to another model (file: {stored!r}, model: {model_id!r})")
+    _check_file_attrs(path, attrs, model_id)
     try:
         emotions = tuple(str(e) for e in idata.posterior["emotion"].values.tolist())
         missing = [p for p in PARAMETERS if p not in idata.posterior]

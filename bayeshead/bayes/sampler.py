@@ -150,6 +150,7 @@ def sample_takes(
     calibration=None,
     alpha: float | None = None,
     gains=None,
+    engine: str = "auto",
 ) -> Takes:
     """Draw ``n_takes`` takes of head motion for one utterance.
 
@@ -181,6 +182,9 @@ def sample_takes(
         Fixed amplitude gains (pitch, yaw, roll) > 0 when no calibration is
         given (default 1): with ``alpha`` a fixed theta, e.g. a posterior
         mean or median, to compare with draws from the posterior.
+    engine : {"auto", "numba", "numpy"}
+        The decoder's and SQUAD's loops, as in
+        :meth:`~bayeshead.synthesis.synthesizer.HeadMotionSynthesizer.synthesize`.
     """
     if mode not in MODES:
         raise InputError(f"mode: expected one of {MODES}, got {mode!r}")
@@ -200,10 +204,10 @@ def sample_takes(
     t120 = model._check_n_frames(n_frames, t60)
     comp = model.composite(e)
     if mode == "map":
-        base = model._base(z, e, t120, log_em=log_em)
+        base = model._base(z, e, t120, log_em=log_em, engine=engine)
         paths = np.repeat(base.clusters_60[None], n, axis=0)
     elif transitions is None:
-        states = comp.sample(log_em, n, temperature=temperature, rng=gen)
+        states = comp.sample(log_em, n, temperature=temperature, rng=gen, engine=engine)
         paths = states // comp.n_sub_states
     else:
         mats = transitions.sample(e, n, rng=gen)
@@ -211,7 +215,7 @@ def sample_takes(
         paths = np.empty((n, t60), dtype=np.int64)
         for j in range(n):
             cj = _with_bigram(comp, mats[j], inits[j])
-            paths[j] = cj.sample(log_em, 1, temperature=temperature, rng=gen)[0] // comp.n_sub_states
+            paths[j] = cj.sample(log_em, 1, temperature=temperature, rng=gen, engine=engine)[0] // comp.n_sub_states
     if calibration is not None:
         draws = np.asarray(calibration.draws(e), dtype=float)
         pick = draws[gen.integers(0, draws.shape[0], size=n)]
@@ -230,7 +234,8 @@ def sample_takes(
     for a_val in np.unique(alphas):  # one batched trajectory call per distinct alpha
         idx = np.flatnonzero(alphas == a_val)
         traj = synthesize_pose_trajectory(
-            poses[idx], path120[idx], model.covariances_, alpha=float(a_val), step=model.key_step_, standard_normal=noise[idx]
+            poses[idx], path120[idx], model.covariances_, alpha=float(a_val), step=model.key_step_, standard_normal=noise[idx],
+            engine=engine,
         )
         angles[idx] = traj.angles
     if calibration is not None or np.any(gains != 1.0):

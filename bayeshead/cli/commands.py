@@ -271,6 +271,7 @@ def cmd_synth(args) -> int:
     takes = model.sample(
         prosody, emotion, args.takes, rng=args.seed, mode=mode, speaker=speaker, n_frames=n_frames,
         temperature=args.temperature, alpha=args.alpha, transitions=transitions, calibration=calibration,
+        engine=_synth_engine(args),
     )
     takes = O.apply_user_gains(takes, O.user_gains(args))
     with atomic_dir(args.output, force=args.force) as tmp:
@@ -285,7 +286,10 @@ def cmd_synth(args) -> int:
             render_preview(takes.angles[0], tmp / "take_0.gif", title=f"{takes.emotion}, take 0")
             render_strip(takes.angles[0], tmp / "take_0_strip.png")
             if takes.n_takes == 1 and mode == "map":
-                syn = model.synthesize(prosody, emotion, speaker=speaker, alpha=args.alpha, n_frames=n_frames, rng=args.seed)
+                syn = model.synthesize(
+                    prosody, emotion, speaker=speaker, alpha=args.alpha, n_frames=n_frames, rng=args.seed,
+                    engine=_synth_engine(args),
+                )
                 plot_synthesis(syn, tmp / "synthesis.png", original=original)
     seconds = takes.angles.shape[1] / 120
     _say(
@@ -295,6 +299,13 @@ def cmd_synth(args) -> int:
     extra = ("" if args.no_plot else ", takes.png") + (", take_0.gif, take_0_strip.png" if args.preview else "")
     _say(f"wrote {args.output}/take_0..{takes.n_takes - 1} ({O.describe(args)}){extra}")
     return 0
+
+
+def _synth_engine(args) -> str:
+    """synth's decoder engine: --engine, else numpy for --wav (one recording per process) and auto for --corpus."""
+    if args.engine is not None:
+        return args.engine
+    return "numpy" if args.wav is not None else "auto"
 
 
 def _sampling_sources(args, model):
@@ -343,7 +354,7 @@ def _synth_all(args, template) -> int:
         model, [u.prosody for u in corpus], emotions, args.takes, mode=mode,
         speakers=[u.speaker for u in corpus], n_frames=[u.motion.shape[0] for u in corpus],
         temperature=args.temperature, transitions=transitions, calibration=calibration, alpha=args.alpha,
-        rng=args.seed, n_jobs=args.n_jobs, progress=sys.stderr.isatty(),
+        rng=args.seed, n_jobs=args.n_jobs, progress=sys.stderr.isatty(), engine=_synth_engine(args),
     )
     gains = O.user_gains(args)
     with atomic_dir(args.output, force=args.force) as tmp:
@@ -452,13 +463,17 @@ def cmd_calibrate(args) -> int:
 
 
 def load_model_calibration(model_dir, model):
-    """The calibration stored in a model folder, or None."""
+    """The posterior draws of the calibration stored in a model folder, or None.
+
+    A :class:`~bayeshead.bayes.calibration.CalibrationDraws`: what synth,
+    evaluate and live use, read without arviz's imports.
+    """
     path = Path(model_dir) / CALIBRATION_FILE
     if not path.exists():
         return None
-    from bayeshead.bayes.calibration import load_calibration
+    from bayeshead.bayes.calibration import load_calibration_draws
 
-    return load_calibration(path, model_id=model.model_id_)
+    return load_calibration_draws(path, model_id=model.model_id_)
 
 
 def cmd_check(args) -> int:
@@ -634,6 +649,11 @@ def register(sub) -> None:
     p.add_argument("--no-plot", action="store_true", help="do not write takes.png / synthesis.png")
     p.add_argument("--preview", action="store_true", help="also render take 0 as an animated head (take_0.gif) and a strip")
     p.add_argument("--n-jobs", type=T.n_jobs, default=None, metavar="N", help="parallel workers with --all (-1: all cores; the output does not depend on it)")
+    p.add_argument(
+        "--engine", choices=("auto", "numba", "numpy"), default=None,
+        help="the decoder's and SQUAD's loops, the same output to rounding (default: numpy with --wav, which spares the "
+        "100 MB of numba's compiler; numba, when installed, with --corpus; numba is about 1.5 times faster on 30 min of audio)",
+    )
     p.add_argument("--force", action="store_true", help="replace an existing output folder")
     p.set_defaults(func=cmd_synth)
 

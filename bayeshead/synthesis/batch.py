@@ -152,6 +152,7 @@ def sample_batch(
     indices=None,
     n_jobs: int | None = None,
     progress: bool = False,
+    engine: str = "auto",
 ) -> list:
     """:func:`~bayeshead.bayes.sampler.sample_takes` on every sentence of a batch.
 
@@ -163,7 +164,7 @@ def sample_batch(
         As in :func:`synthesize_batch`.
     n_takes : int
         Takes per sentence.
-    mode, temperature, transitions, calibration, alpha, gains
+    mode, temperature, transitions, calibration, alpha, gains, engine
         As in :func:`~bayeshead.bayes.sampler.sample_takes`, for every sentence.
     rng, indices, n_jobs, progress
         As in :func:`synthesize_batch`.
@@ -178,7 +179,7 @@ def sample_batch(
     items = _items(model, prosodies, emotions, speakers, n_frames)
     options = dict(
         n_takes=n_takes, mode=mode, temperature=temperature, transitions=transitions, calibration=calibration,
-        alpha=alpha, gains=gains,
+        alpha=alpha, gains=gains, engine=engine,
     )
     return _run(model, "sample", items, options, rng, indices, n_jobs, progress)
 

@@ -586,17 +586,17 @@ class HeadMotionSynthesizer:
             raise InputError(f"n_frames: expected an integer >= 1, got {n_frames!r}")
         return self._base(z, e, int(n))
 
-    def _base(self, z, e, n_frames, log_em=None) -> BaseTrajectory:
+    def _base(self, z, e, n_frames, log_em=None, engine: str = "auto") -> BaseTrajectory:
         """:meth:`base_trajectory` from normalised prosody ``z`` (and its emissions, if at hand)."""
         if log_em is None:
             log_em = self.hmms_.emission_log_likelihood(z, e)
         comp = self.composite(e)
-        dec = comp.viterbi(log_em)
+        dec = comp.viterbi(log_em, engine=engine)
         path = upsample_path(dec.clusters, n_frames)
         if self.method == "paper":
             poses = self.means_[path]
         else:
-            gamma = comp.forward_backward(log_em).cluster_posteriors
+            gamma = comp.forward_backward(log_em, engine=engine).cluster_posteriors
             poses = upsample_poses(self.pose_regression_.predict_weighted(self._regression_input(z), e, gamma), n_frames)
         return BaseTrajectory(dec.clusters, path, poses, float(dec.log_prob))
 
@@ -634,7 +634,9 @@ class HeadMotionSynthesizer:
         per = self.pose_regression_.predict(self._regression_input(z), e)  # (T', K, 3)
         return per[np.arange(z.shape[0]), c]
 
-    def synthesize(self, prosody, emotion, *, speaker=None, alpha=None, n_frames=None, rng=None) -> Synthesis:
+    def synthesize(
+        self, prosody, emotion, *, speaker=None, alpha=None, n_frames=None, rng=None, engine: str = "auto"
+    ) -> Synthesis:
         """Head motion for one utterance: the deterministic base path plus colored noise.
 
         Parameters
@@ -651,15 +653,23 @@ class HeadMotionSynthesizer:
             Output length at 120 Hz (default ``2 T'``).
         rng : Generator, int or None
             Seed of the colored noise (irrelevant when alpha = 0).
+        engine : {"auto", "numba", "numpy"}
+            The loops of the decoder (:meth:`CompositeHMM.viterbi
+            <bayeshead.models.composite.CompositeHMM.viterbi>`) and of SQUAD:
+            ``"auto"`` compiles them with numba when it is installed. Both
+            give the same output to rounding; numpy never imports numba,
+            which spares the memory of its compiler (about 100 MB) and is as
+            fast on short utterances, numba is faster on long ones (about
+            1.5 times on 30 minutes of audio).
         """
         e = self._emotion(emotion)
         a = _check_alpha(self.alpha if alpha is None else alpha)
         z = self.normalize_prosody(prosody, speaker=speaker)
         n = self._check_n_frames(n_frames, z.shape[0])
-        base = self._base(z, e, n)
+        base = self._base(z, e, n, engine=engine)
         traj = synthesize_pose_trajectory(
             base.poses, base.clusters, self.covariances_, alpha=a, step=self.key_step_, rng=as_generator(rng),
-            return_intermediate=True,
+            return_intermediate=True, engine=engine,
         )
         return Synthesis(traj.angles, base.clusters, base.clusters_60, traj, e, a, base.log_prob)
 

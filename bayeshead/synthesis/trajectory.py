@@ -170,6 +170,7 @@ def synthesize_trajectory(
     standard_normal=None,
     return_intermediate: bool = False,
     time_weighted: bool = True,
+    engine: str = "auto",
 ) -> Trajectory:
     """Head motion from a cluster path: means, colored noise, key-points, SQUAD, Euler angles.
 
@@ -196,6 +197,9 @@ def synthesize_trajectory(
         SQUAD control points weighted by the interval lengths (see
         :func:`bayeshead.synthesis.squad`); equal to the paper's formula on
         equally spaced key-points.
+    engine : {"auto", "numba", "numpy"}, default "auto"
+        SQUAD's loop (:func:`bayeshead.synthesis.squad.squad`): compiled by
+        numba when it is installed, or numpy (which never imports numba).
 
     Returns
     -------
@@ -213,7 +217,7 @@ def synthesize_trajectory(
     path = _check_path(cluster_path, chol.shape[0])
     e = _standard_normal(path.shape, rng, standard_normal)
     # Y_t = mu_{c_t}, looked up only at the frames needed
-    return _render(lambda rows: mu[path[..., rows]], path, chol, e, alpha, step, return_intermediate, time_weighted)
+    return _render(lambda rows: mu[path[..., rows]], path, chol, e, alpha, step, return_intermediate, time_weighted, engine)
 
 
 def synthesize_pose_trajectory(
@@ -227,6 +231,7 @@ def synthesize_pose_trajectory(
     standard_normal=None,
     return_intermediate: bool = False,
     time_weighted: bool = True,
+    engine: str = "auto",
 ) -> Trajectory:
     """Head motion from a continuous base pose path: colored noise, key-points, SQUAD, Euler angles.
 
@@ -247,7 +252,7 @@ def synthesize_pose_trajectory(
         Cluster label per frame: whose covariance colours the noise.
     covariances : array_like, shape (K, 3, 3)
         Cluster covariances ``Sigma_k`` in degrees^2 (positive definite).
-    alpha, step, rng, standard_normal, return_intermediate, time_weighted
+    alpha, step, rng, standard_normal, return_intermediate, time_weighted, engine
         As in :func:`synthesize_trajectory`.
 
     Returns
@@ -273,10 +278,10 @@ def synthesize_pose_trajectory(
     path = np.broadcast_to(path, shape + path.shape[-1:])
     y = np.broadcast_to(y, shape + y.shape[-2:])
     e = _standard_normal(path.shape, rng, standard_normal)
-    return _render(lambda rows: y[..., rows, :], path, chol, e, alpha, step, return_intermediate, time_weighted)
+    return _render(lambda rows: y[..., rows, :], path, chol, e, alpha, step, return_intermediate, time_weighted, engine)
 
 
-def _render(base, path, chol, e, alpha, step, return_intermediate, time_weighted) -> Trajectory:
+def _render(base, path, chol, e, alpha, step, return_intermediate, time_weighted, engine="auto") -> Trajectory:
     """The shared stage: ``Z = Y + alpha L_c E`` at the key frames (or every frame), SQUAD, Euler angles.
 
     ``base(rows)`` gives ``Y`` at the frames ``rows`` (an index array or
@@ -293,7 +298,7 @@ def _render(base, path, chol, e, alpha, step, return_intermediate, time_weighted
     else:
         z_keys = base(kf) + alpha * _color(chol, path[..., kf], e[..., kf, :])
         y = z = None
-    x = _squad_euler(z_keys, kf, n_frames, time_weighted=time_weighted)
+    x = _squad_euler(z_keys, kf, n_frames, time_weighted=time_weighted, engine=engine)
     return Trajectory(angles=x, key_frames=kf, mean_path=y, noisy=z)
 
 
