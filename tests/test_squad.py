@@ -215,6 +215,26 @@ def test_numpy_and_compiled_paths_agree(rng):
             assert np.max(np.abs(a - b)) < 1e-13
 
 
+@pytest.mark.parametrize("time_weighted", [True, False])
+def test_squad_interval_matches_the_whole_curve(rng, time_weighted):
+    # one interval at a time from the (up to) four keys around it, as the live stream
+    # computes it: the end intervals (no key before / after), unequal spacing, and a
+    # trajectory of a single interval
+    for kf in (np.array([0, 9]), key_frames(373), np.array([0, 3, 50, 51, 90, 200])):
+        n_frames = int(kf[-1]) + 1
+        q = sign_continuous(quat_normalize(_random_walk(rng, kf.size, 0.3)[0]), axis=0)
+        whole = squad(q, kf, n_frames, time_weighted=time_weighted)
+        for i in range(kf.size - 1):
+            lo, hi = max(i - 1, 0), min(i + 2, kf.size - 1)
+            last = i == kf.size - 2
+            got = squad_module.squad_interval(
+                q[lo : hi + 1], np.diff(kf[lo : hi + 1]), i - lo, time_weighted=time_weighted, include_end=last
+            )
+            want = whole[kf[i] : kf[i + 1] + int(last)]
+            assert got.shape == want.shape
+            assert np.max(np.abs(got - want)) < 1e-12
+
+
 def test_unweighted_equals_weighted_on_uniform_keys(rng):
     kf = key_frames(241)
     q = _random_walk(rng, kf.size, 0.3, batch=2)

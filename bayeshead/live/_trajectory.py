@@ -8,9 +8,10 @@ in frame order from the stream's generator (so a stream and
 key-points. The interval ``[k_i, k_{i+1})`` needs ``q_{i-1} .. q_{i+2}``
 (the control points ``a_i, b_i``), so it is output once key ``i + 2`` is
 known: up to ``2 key_step`` frames of lookahead. Each interval is
-computed by the offline :func:`~bayeshead.synthesis.squad._squad_euler` on
-the four keys around it, which evaluates the same formula as the whole-
-sentence call (equal to rounding; tested). At the end of the utterance the
+computed by :func:`~bayeshead.synthesis.squad.squad_interval` from the four
+keys around it: the formula of the whole-sentence call in plain floats
+(equal to it to rounding; tested), because a numpy call on four keys costs
+about 1-3 ms of overhead, most of a block's budget. At the end of the utterance the
 last frame is a key-point, as :func:`~bayeshead.synthesis.squad.key_frames`
 makes it.
 """
@@ -18,7 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bayeshead.synthesis.squad import _squad_euler
+from bayeshead.geometry.rotations import euler_to_quat, quat_to_euler, sign_continuous, unwrap_degrees
+from bayeshead.synthesis.squad import _squad_euler, squad_interval
 from bayeshead.synthesis.trajectory import _check_covariances, _color
 
 
@@ -33,7 +35,8 @@ class LiveTrajectory:
     rng : Generator
         Source of the standard normals (one triple per 120 Hz frame).
     engine : {"numpy", "numba"}
-        SQUAD engine (:func:`~bayeshead.synthesis.squad.squad`).
+        The engine of :func:`~bayeshead.synthesis.squad.squad` for an
+        utterance of a single frame; the intervals do not need one.
     """
 
     def __init__(self, covariances, step: int, rng, *, engine: str = "numpy"):
@@ -105,13 +108,14 @@ class LiveTrajectory:
     def _interval(self, i: int, *, last: bool):
         lo = max(i - 1, 0)
         hi = min(i + 2, len(self.keys) - 1)
-        kf = np.array([self.keys[j][0] for j in range(lo, hi + 1)])
+        kf = [self.keys[j][0] for j in range(lo, hi + 1)]
         z = np.stack([self.keys[j][1] for j in range(lo, hi + 1)])
-        x = _squad_euler(z, kf - kf[0], int(kf[-1] - kf[0] + 1), time_weighted=True, engine=self.engine)
-        f0, f1 = self.keys[i][0], self.keys[i + 1][0]
-        if last:  # the final interval includes the last frame
-            f1 += 1
-        return np.arange(f0, f1), x[f0 - kf[0] : f1 - kf[0]]
+        q = sign_continuous(euler_to_quat(z), axis=0)
+        quats = squad_interval(q, np.diff(kf), i - lo, time_weighted=True, include_end=last)
+        x = unwrap_degrees(quat_to_euler(quats), axis=0)
+        x += 360.0 * np.round((z[i - lo] - x[0]) / 360.0)  # on the key's 360-degree branch
+        f0 = self.keys[i][0]
+        return np.arange(f0, f0 + x.shape[0]), x
 
     def _release(self, i: int) -> None:
         self.next_interval = self.keys[i + 1][0]

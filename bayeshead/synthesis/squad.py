@@ -40,6 +40,7 @@ grid in cache-sized blocks. They agree to a few ulp.
 """
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -326,6 +327,108 @@ def _squad_loops(q, kf, time_weighted, out):  # pragma: no cover - runs compiled
 
 _ANCHOR = 32
 """Frames between direct cos/sin evaluations in the compiled kernel."""
+
+
+def _inv_mul(p, r) -> tuple:
+    """``p^-1 r`` of unit quaternions as tuples of floats (scalar first)."""
+    p0, p1, p2, p3 = p
+    r0, r1, r2, r3 = r
+    return (
+        p0 * r0 + p1 * r1 + p2 * r2 + p3 * r3,
+        p0 * r1 - p1 * r0 - p2 * r3 + p3 * r2,
+        p0 * r2 - p2 * r0 - p3 * r1 + p1 * r3,
+        p0 * r3 - p3 * r0 - p1 * r2 + p2 * r1,
+    )
+
+
+def _angle_axis(q) -> tuple:
+    """``(atan2(|v|, w), v / |v|)`` of a quaternion tuple (axis 0 where ``|v| = 0``)."""
+    n = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    inv = 1.0 / n if n > 0 else 0.0
+    return math.atan2(n, q[0]), (q[1] * inv, q[2] * inv, q[3] * inv)
+
+
+def _exp_vec(v) -> tuple:
+    """``exp((0, v))`` as a quaternion tuple."""
+    n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    s = math.sin(n) / n if n > 0 else 1.0
+    return math.cos(n), v[0] * s, v[1] * s, v[2] * s
+
+
+def _mul_t(p, q) -> tuple:
+    pw, px, py, pz = p
+    qw, qx, qy, qz = q
+    return (
+        pw * qw - px * qx - py * qy - pz * qz,
+        pw * qx + px * qw + py * qz - pz * qy,
+        pw * qy + py * qw + pz * qx - px * qz,
+        pw * qz + pz * qw + px * qy - py * qx,
+    )
+
+
+def squad_interval(keys, lengths, i: int, *, time_weighted: bool = True, include_end: bool = False) -> np.ndarray:
+    """SQUAD on one interval, from the (up to) four keys around it, in plain floats.
+
+    The curve of :func:`squad` between keys ``i`` and ``i + 1``, for a
+    caller that needs one interval at a time (the live stream completes one
+    about every 83 ms): it costs a few microseconds per frame, where a call
+    of :func:`squad` costs about a millisecond of numpy overhead.
+
+    Parameters
+    ----------
+    keys : array_like, shape (n, 4)
+        Unit, sign-continuous quaternions (scalar first), ``2 <= n``: the
+        interval's keys and, where they exist, the keys before and after it.
+        A missing neighbour is an end of the trajectory (``a_0 = q_0``,
+        ``b = q_n``, as in :func:`squad`).
+    lengths : sequence of int, shape (n - 1,)
+        Interval lengths in frames (the differences of the key frames).
+    i : int
+        The interval: from ``keys[i]`` to ``keys[i + 1]``.
+    time_weighted : bool
+        As in :func:`squad`.
+    include_end : bool
+        Also return the frame of ``keys[i + 1]`` (the last frame of a
+        trajectory).
+
+    Returns
+    -------
+    ndarray, shape (lengths[i] (+ 1), 4)
+        The quaternions at the interval's frames; :func:`squad`'s on the same
+        keys to rounding (tested).
+    """
+    q = [tuple(float(c) for c in k) for k in np.asarray(keys, dtype=float)]
+    hs = [int(v) for v in lengths]
+    m = len(hs)
+    h = hs[i]
+    theta, lhat = _angle_axis(rel := _inv_mul(q[i], q[i + 1]))
+    x = y = (0.0, 0.0, 0.0)
+    if i > 0:  # log(q_i^-1 a_i)
+        tp, lp = _angle_axis(_inv_mul(q[i - 1], q[i]))
+        rp = h / hs[i - 1] if time_weighted else 1.0
+        x = tuple(-(theta * lhat[k] - rp * tp * lp[k]) / 4.0 for k in range(3))
+    if i < m - 1:  # log(q_{i+1}^-1 b_i)
+        tn, ln = _angle_axis(_inv_mul(q[i + 1], q[i + 2]))
+        rn = h / hs[i + 1] if time_weighted else 1.0
+        y = tuple((theta * lhat[k] - rn * tn * ln[k]) / 4.0 for k in range(3))
+    c = _exp_vec(x)  # c_i = q_i^-1 a_i
+    phi, mhat = _angle_axis(_inv_mul(c, _mul_t(rel, _exp_vec(y))))  # a_i^-1 b_i
+    alpha1, alpha2 = theta / h, phi / h
+    qi = q[i]
+    out = np.empty((h + 1 if include_end else h, 4))
+    for j in range(h):
+        c1, s1, c2, s2 = math.cos(j * alpha1), math.sin(j * alpha1), math.cos(j * alpha2), math.sin(j * alpha2)
+        u = j / h
+        e1 = (c1, s1 * lhat[0], s1 * lhat[1], s1 * lhat[2])
+        a = _mul_t(qi, e1)  # slerp(q_i, q_{i+1}, u)
+        r = _inv_mul(e1, _mul_t(c, (c2, s2 * mhat[0], s2 * mhat[1], s2 * mhat[2])))  # a^-1 slerp(a_i, b_i, u)
+        nr = math.sqrt(r[1] * r[1] + r[2] * r[2] + r[3] * r[3])
+        beta = 2.0 * u * (1.0 - u) * math.atan2(nr, r[0])
+        f = math.sin(beta) / nr if nr > 0 else 0.0
+        out[j] = _mul_t(a, (math.cos(beta), f * r[1], f * r[2], f * r[3]))
+    if include_end:
+        out[h] = q[i + 1]
+    return out
 
 _KERNEL: list = []
 
