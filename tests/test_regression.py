@@ -1,21 +1,26 @@
 """Synthetic-corpus regression suite: end-to-end metrics against tests/regression/reference.json.
 
 Tolerance per metric: the mean over two fresh evaluation seeds minus the
-reference mean (over n_ref seeds) has standard deviation
-sd * sqrt(1/2 + 1/n_ref), with sd the measured seed-to-seed spread; it must
-lie within 4.5 of those. With ~40 metrics, 4.5 sd keeps the suite's
-false-alarm rate near 1e-4 (Bonferroni, Gaussian), while a change that
-shifts a metric by more than about 3.5 seed-to-seed sd fails.
+reference mean (over n_ref seeds) has two parts. The evaluation's Monte
+Carlo part has standard deviation sd * sqrt(1/2 + 1/n_ref), with sd the
+measured seed-to-seed spread. The fit's rounding part: the fit is
+deterministic on one machine, but the reference was made on another, whose
+CPU kernels (torch's in pomegranate, OpenBLAS's) round differently, and
+pomegranate's float32 EM carries such differences through its iterations.
+Each machine's fit is one draw of that rounding, so the difference has
+sd sqrt(2) * rounding_sd, with rounding_sd the measured spread over fits
+whose training prosody was perturbed by half a float32 ulp. The difference
+must lie within 4.5 of the combined sd. With ~40 metrics, 4.5 sd keeps the
+suite's false-alarm rate near 1e-4 (Bonferroni, Gaussian), while a change
+that shifts a metric by more than about 3.5 sd fails.
 
-The tolerance never falls below ``FLOOR`` (1e-6) relative. The KLDR has no
-seed-to-seed variation (the fit is deterministic): its "sd" is rounding
-noise (~1e-15), and the reference was made on another machine, whose CPU,
-BLAS kernel and thread count change the last bits of the float64 sums.
-The HMM parameters pass through pomegranate's float32, so one such bit can
-move a parameter by one float32 ulp (6e-8 relative); 1e-6 is about 16 of
-those, far below any change of the method (the KLDR moves by percents).
-Regenerate the reference with ``tests/regression/make_reference.py`` after a
-deliberate change.
+The rounding part matters for the KLDR, which has no seed-to-seed variation:
+its rounding_sd is about 2e-5 relative, where the method's changes move it
+by percents. (A fixed floor of 1e-6 relative, used before, failed on an AMD
+EPYC against a reference made on a Xeon: 8.6e-6 relative apart, 0.4 rounding
+sd.) The tolerance never falls below ``FLOOR`` (1e-6) relative. Regenerate
+the reference with ``tests/regression/make_reference.py`` after a deliberate
+change.
 """
 import json
 import sys
@@ -41,7 +46,8 @@ def test_metrics_match_reference():
     n_ref = ref["n_seeds"]
     for name, r in ref["metrics"].items():
         value = float(np.mean([run[name] for run in runs]))
-        tol = max(4.5 * r["sd"] * np.sqrt(1 / 2 + 1 / n_ref), FLOOR * abs(r["mean"]), 1e-12)
+        sd = np.sqrt(r["sd"] ** 2 * (1 / 2 + 1 / n_ref) + 2 * r["rounding_sd"] ** 2)
+        tol = max(4.5 * sd, FLOOR * abs(r["mean"]), 1e-12)
         if not abs(value - r["mean"]) <= tol:
             failures.append(f"{name}: {value:.5g} vs reference {r['mean']:.5g} (tolerance {tol:.3g})")
     assert not failures, "\n".join(failures)
