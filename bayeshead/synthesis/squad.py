@@ -36,7 +36,10 @@ Two implementations compute the same curve over a leading batch axis
 (takes, replicates): a numba-compiled loop (used when numba is installed;
 about 50 ns per frame, no temporaries) and a numpy one (the fallback and
 the reference in the tests) that evaluates a (interval, frame-in-interval)
-grid in cache-sized blocks. They agree to a few ulp.
+grid in cache-sized blocks. They agree to a few ulp. A caller that needs one
+interval at a time (the live stream) has :func:`squad_interval`, the same
+curve in plain floats from the four keys around the interval, without the
+per-call overhead of numpy on a handful of frames.
 """
 from __future__ import annotations
 
