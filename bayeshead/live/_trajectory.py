@@ -19,8 +19,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bayeshead.geometry.rotations import euler_to_quat, quat_to_euler, sign_continuous, unwrap_degrees
-from bayeshead.synthesis.squad import _squad_euler, squad_interval
+from bayeshead.geometry.rotations import euler_to_quat, sign_continuous
+from bayeshead.synthesis.squad import _euler_on_branch, _squad_euler, squad_interval
 from bayeshead.synthesis.trajectory import _check_covariances, _color
 
 
@@ -112,8 +112,7 @@ class LiveTrajectory:
         z = np.stack([self.keys[j][1] for j in range(lo, hi + 1)])
         q = sign_continuous(euler_to_quat(z), axis=0)
         quats = squad_interval(q, np.diff(kf), i - lo, time_weighted=True, include_end=last)
-        x = unwrap_degrees(quat_to_euler(quats), axis=0)
-        x += 360.0 * np.round((z[i - lo] - x[0]) / 360.0)  # on the key's 360-degree branch
+        x = _euler_on_branch(quats, z[i - lo : i - lo + 1])
         f0 = self.keys[i][0]
         return np.arange(f0, f0 + x.shape[0]), x
 

@@ -332,7 +332,11 @@ _ANCHOR = 32
 """Frames between direct cos/sin evaluations in the compiled kernel."""
 
 
-def _inv_mul(p, r) -> tuple:
+# Plain-float versions of the quaternion module's _mul, _axis_angle and _exp_pure for one
+# pair (squad_interval): numpy's per-call overhead dwarfs the arithmetic on four keys.
+
+
+def _inv_mul_f(p, r) -> tuple:
     """``p^-1 r`` of unit quaternions as tuples of floats (scalar first)."""
     p0, p1, p2, p3 = p
     r0, r1, r2, r3 = r
@@ -344,21 +348,22 @@ def _inv_mul(p, r) -> tuple:
     )
 
 
-def _angle_axis(q) -> tuple:
+def _axis_angle_f(q) -> tuple:
     """``(atan2(|v|, w), v / |v|)`` of a quaternion tuple (axis 0 where ``|v| = 0``)."""
     n = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     inv = 1.0 / n if n > 0 else 0.0
     return math.atan2(n, q[0]), (q[1] * inv, q[2] * inv, q[3] * inv)
 
 
-def _exp_vec(v) -> tuple:
+def _exp_pure_f(v) -> tuple:
     """``exp((0, v))`` as a quaternion tuple."""
     n = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     s = math.sin(n) / n if n > 0 else 1.0
     return math.cos(n), v[0] * s, v[1] * s, v[2] * s
 
 
-def _mul_t(p, q) -> tuple:
+def _mul_f(p, q) -> tuple:
+    """``p q`` of quaternions as tuples of floats (scalar first)."""
     pw, px, py, pz = p
     qw, qx, qy, qz = q
     return (
@@ -404,18 +409,18 @@ def squad_interval(keys, lengths, i: int, *, time_weighted: bool = True, include
     hs = [int(v) for v in lengths]
     m = len(hs)
     h = hs[i]
-    theta, lhat = _angle_axis(rel := _inv_mul(q[i], q[i + 1]))
+    theta, lhat = _axis_angle_f(rel := _inv_mul_f(q[i], q[i + 1]))
     x = y = (0.0, 0.0, 0.0)
     if i > 0:  # log(q_i^-1 a_i)
-        tp, lp = _angle_axis(_inv_mul(q[i - 1], q[i]))
+        tp, lp = _axis_angle_f(_inv_mul_f(q[i - 1], q[i]))
         rp = h / hs[i - 1] if time_weighted else 1.0
         x = tuple(-(theta * lhat[k] - rp * tp * lp[k]) / 4.0 for k in range(3))
     if i < m - 1:  # log(q_{i+1}^-1 b_i)
-        tn, ln = _angle_axis(_inv_mul(q[i + 1], q[i + 2]))
+        tn, ln = _axis_angle_f(_inv_mul_f(q[i + 1], q[i + 2]))
         rn = h / hs[i + 1] if time_weighted else 1.0
         y = tuple((theta * lhat[k] - rn * tn * ln[k]) / 4.0 for k in range(3))
-    c = _exp_vec(x)  # c_i = q_i^-1 a_i
-    phi, mhat = _angle_axis(_inv_mul(c, _mul_t(rel, _exp_vec(y))))  # a_i^-1 b_i
+    c = _exp_pure_f(x)  # c_i = q_i^-1 a_i
+    phi, mhat = _axis_angle_f(_inv_mul_f(c, _mul_f(rel, _exp_pure_f(y))))  # a_i^-1 b_i
     alpha1, alpha2 = theta / h, phi / h
     qi = q[i]
     out = np.empty((h + 1 if include_end else h, 4))
@@ -423,12 +428,12 @@ def squad_interval(keys, lengths, i: int, *, time_weighted: bool = True, include
         c1, s1, c2, s2 = math.cos(j * alpha1), math.sin(j * alpha1), math.cos(j * alpha2), math.sin(j * alpha2)
         u = j / h
         e1 = (c1, s1 * lhat[0], s1 * lhat[1], s1 * lhat[2])
-        a = _mul_t(qi, e1)  # slerp(q_i, q_{i+1}, u)
-        r = _inv_mul(e1, _mul_t(c, (c2, s2 * mhat[0], s2 * mhat[1], s2 * mhat[2])))  # a^-1 slerp(a_i, b_i, u)
+        a = _mul_f(qi, e1)  # slerp(q_i, q_{i+1}, u)
+        r = _inv_mul_f(e1, _mul_f(c, (c2, s2 * mhat[0], s2 * mhat[1], s2 * mhat[2])))  # a^-1 slerp(a_i, b_i, u)
         nr = math.sqrt(r[1] * r[1] + r[2] * r[2] + r[3] * r[3])
         beta = 2.0 * u * (1.0 - u) * math.atan2(nr, r[0])
         f = math.sin(beta) / nr if nr > 0 else 0.0
-        out[j] = _mul_t(a, (math.cos(beta), f * r[1], f * r[2], f * r[3]))
+        out[j] = _mul_f(a, (math.cos(beta), f * r[1], f * r[2], f * r[3]))
     if include_end:
         out[h] = q[i + 1]
     return out
@@ -546,6 +551,13 @@ def _squad_euler(
 ) -> np.ndarray:
     """Euler key-points ``(..., n, 3)`` in degrees -> SQUAD -> Euler angles ``(..., T, 3)``, unwrapped."""
     quats = squad(euler_to_quat(key_angles), kf, n_frames, time_weighted=time_weighted, engine=engine)
+    return _euler_on_branch(quats, key_angles[..., :1, :])
+
+
+def _euler_on_branch(quats: np.ndarray, first: np.ndarray) -> np.ndarray:
+    """Euler angles of ``quats`` ``(..., T, 4)``, unwrapped along T, starting on the 360-degree branch of ``first`` ``(..., 1, 3)``.
+
+    Euler angles are defined modulo 360: the curve starts where its first key does.
+    """
     x = unwrap_degrees(quat_to_euler(quats), axis=-2)
-    # Euler angles are defined modulo 360: start where the input starts.
-    return x + 360.0 * np.round((key_angles[..., :1, :] - x[..., :1, :]) / 360.0)
+    return x + 360.0 * np.round((first - x[..., :1, :]) / 360.0)

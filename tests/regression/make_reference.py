@@ -66,11 +66,10 @@ def main() -> int:
     ref["n_rounding_fits"] = args.rounding_fits
     for n, r in ref["metrics"].items():
         r["rounding_sd"] = float(np.std([p[n] for p in perturbed], ddof=1))
-    names = sorted(ref["metrics"])
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(ref, indent=2) + "\n")
     tmp.replace(path)
-    print(f"wrote {path} ({len(names)} metrics, {ref['n_seeds']} seeds, {args.rounding_fits} rounding fits, "
+    print(f"wrote {path} ({len(ref['metrics'])} metrics, {ref['n_seeds']} seeds, {args.rounding_fits} rounding fits, "
           f"{time.perf_counter() - t0:.1f} s)")
     return 0
 
