@@ -61,7 +61,11 @@ class Takes:
     emotion, mode : str
     temperature : float
     sources : dict
-        Which uncertainty sources were sampled (paths, transitions, theta).
+        Which uncertainty sources were sampled (paths, transitions, theta,
+        noise, side).
+    sides : ndarray (n_takes, 3) or None
+        The lateral side (pitch, yaw, roll of +-1) of each take, for models
+        with ``lateral_side``; None for the others.
     """
 
     angles: np.ndarray
@@ -72,6 +76,7 @@ class Takes:
     mode: str
     temperature: float
     sources: dict
+    sides: np.ndarray | None = None
 
     @property
     def n_takes(self) -> int:
@@ -203,8 +208,9 @@ def sample_takes(
     t60 = log_em.shape[0]
     t120 = model._check_n_frames(n_frames, t60)
     comp = model.composite(e)
-    if mode == "map":
-        base = model._base(z, e, t120, log_em=log_em, engine=engine)
+    if mode == "map":  # as synthesize(): the sentence's side, then the base
+        map_side = model.draw_side(e, gen)
+        base = model._base(z, e, t120, log_em=log_em, engine=engine, side=map_side)
         paths = np.repeat(base.clusters_60[None], n, axis=0)
     elif transitions is None:
         states = comp.sample(log_em, n, temperature=temperature, rng=gen, engine=engine)
@@ -225,11 +231,17 @@ def sample_takes(
         fixed = np.ones(3) if gains is None else _check_gains(gains)
         alphas, gains = np.full(n, a), np.repeat(fixed[None], n, axis=0)
     path120 = np.stack([upsample_path(p, t120) for p in paths])
+    noise = gen.standard_normal((n, t120, 3))
+    sides = None
     if mode == "map":  # the MAP base of every take is synthesize()'s
         poses = np.broadcast_to(base.poses, (n, t120, 3))
+        sides = None if map_side is None else np.repeat(map_side[None], n, axis=0)
     else:
-        poses = upsample_poses(model._cluster_poses(z, e, paths), t120)
-    noise = gen.standard_normal((n, t120, 3))
+        reg = getattr(model, "pose_regression_", None)
+        if reg is not None and reg.lateral_side:  # each take's lateral side, from its posterior predictive
+            sides = np.where(gen.random((n, 3)) < reg.side_probability(e), 1.0, -1.0)
+            sides[:, 0] = 1.0
+        poses = upsample_poses(model._cluster_poses(z, e, paths, sides), t120)
     angles = np.empty((n, t120, 3))
     for a_val in np.unique(alphas):  # one batched trajectory call per distinct alpha
         idx = np.flatnonzero(alphas == a_val)
@@ -245,5 +257,6 @@ def sample_takes(
         "transitions": transitions is not None and mode == "posterior",
         "theta": calibration is not None,
         "noise": bool(np.any(alphas > 0)),
+        "side": sides is not None and mode == "posterior",
     }
-    return Takes(angles, paths, alphas, gains, e, mode, temperature, sources)
+    return Takes(angles, paths, alphas, gains, e, mode, temperature, sources, sides)

@@ -1,6 +1,7 @@
 """Sub-commands of the ``bayeshead`` CLI. Heavy imports happen inside each command."""
 from __future__ import annotations
 
+import argparse
 import contextlib
 import json
 import sys
@@ -208,6 +209,7 @@ def cmd_fit(args) -> int:
         cluster_shrink=args.cluster_shrink,
         cluster_window=args.cluster_window,
         prominence=args.prominence,
+        lateral_side=args.lateral_side,
         rng=args.seed,
     )
     options = {"n_clusters": "--clusters", "n_states": "--states", "n_mixtures": "--mixtures", "alpha": "--alpha"}
@@ -607,6 +609,11 @@ def register(sub) -> None:
         help="regression method: time constants in seconds of the local-prominence features (F0 and energy "
         "minus their moving averages) added to the pose regression's prosody window, or none "
         "(default 0.25,0.5,1)",
+    )
+    p.add_argument(
+        "--lateral-side", action=argparse.BooleanOptionalAction, default=None,
+        help="regression method: give yaw and roll a per-sentence side (the sign of their accent-driven "
+        "motion), fitted by hard EM and drawn per take (default: on)",
     )
     p.add_argument(
         "--test-fraction", type=T.unit_interval_open_right, default=0.25, metavar="F",

@@ -34,6 +34,13 @@ Gaussian of (prosody window, pose) per cluster whose cross-covariance is
 shrunk to the emotion's pooled one: a GMM regression in the sense of Toda et
 al. (2007), used for head motion by Le et al. (2012).
 
+With ``lateral_side=True`` the yaw and roll rows of the pooled map get a
+per-sentence side ``s = +-1`` (the prosody does not tell on which side the
+head leans at the accents, and a plain regression averages the two sides
+away): ``x_t A^T + s x_t B^T + a``, fitted by hard EM
+(:func:`fit_lateral_side`); :meth:`PoseRegression.predict` takes the side,
+:meth:`PoseRegression.side_probability` gives its posterior predictive.
+
 For a caller that sees only ``L < w`` frames past ``t`` (the live stream at a
 short lookahead), :meth:`PoseRegression.fit` also fits the pooled map on the
 truncated window ``t - w ... t + L`` for every ``L = 0 ... w - 1``
@@ -123,14 +130,101 @@ def _ridge_prefixes(X: np.ndarray, Y: np.ndarray, lam: float, sizes) -> list[tup
     """
     x_mean, y_mean = X.mean(axis=0), Y.mean(axis=0)
     Xc = X - x_mean
-    gram = Xc.T @ Xc
+    return _solve_prefixes(Xc.T @ Xc, Xc.T @ (Y - y_mean), x_mean, y_mean, lam, sizes)
+
+
+def _solve_prefixes(gram, cross, x_mean, y_mean, lam: float, sizes) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Ridge solutions from the centred Gram matrix and cross products, on the leading ``v`` columns per size."""
+    gram = np.array(gram, dtype=np.float64)
     gram[np.diag_indices_from(gram)] += lam
-    cross = Xc.T @ (Y - y_mean)
     out = []
     for v in sizes:
         coef = linalg.solve(gram[:v, :v], cross[:v], assume_a="pos").T
         out.append((coef, y_mean - coef @ x_mean[:v]))
     return out
+
+
+def _side_moments(Xs, ys, signs):
+    """Centred Gram, cross products and means of the design ``[X, s X]`` (one sign per sentence) for one angle."""
+    X_all = np.concatenate(Xs)
+    y_all = np.concatenate(ys)
+    plus = [x for x, sg in zip(Xs, signs) if sg > 0]
+    n, d = X_all.shape
+    g_all = X_all.T @ X_all
+    g_plus = np.concatenate(plus).T @ np.concatenate(plus) if plus else np.zeros_like(g_all)
+    g_side = 2.0 * g_plus - g_all  # sum_i s_i X_i^T X_i
+    sx = np.concatenate([s * x for x, s in zip(Xs, signs)])
+    m = np.concatenate([X_all.sum(axis=0), sx.sum(axis=0)]) / n
+    gram = np.block([[g_all, g_side], [g_side, g_all]]) - n * np.outer(m, m)
+    y_mean = y_all.mean()
+    cross = np.concatenate([X_all.T @ y_all, sx.T @ y_all]) - n * m * y_mean
+    return gram, cross, m, y_mean
+
+
+def fit_lateral_side(Xs, ys, start, lam: float, *, n_features: int, sizes=(), max_iter: int = 50):
+    """One angle's map with a per-sentence side: ``y_t = x_t a + s x_t b + c``, ``s = +-1`` per sentence.
+
+    Hard EM (alternating least squares): given the sides, ``(a, b, c)`` is a
+    ridge regression on ``[x, s x]`` (penalty ``lam`` on ``a`` and ``b``,
+    intercept free); given the map, each sentence takes the side of smaller
+    squared error, ``s = sign(sum_t (y_t - x_t a - c) x_t b)``. The squared
+    error never increases, so the sides settle in a few iterations.
+
+    Parameters
+    ----------
+    Xs : list of ndarray (T_i, D)
+        Stacked prosody windows per sentence (frame-major: ``D = (2 w + 1) F``,
+        see :func:`stack_window`).
+    ys : list of ndarray (T_i,)
+        The angle (degrees) per sentence.
+    start : array_like (n,)
+        Starting sides (+1 or -1; 0 counts as +1).
+    lam : float
+    n_features : int
+        ``F``.
+    sizes : sequence of int
+        Also return the maps on the windows cut after frame ``t + L``: the
+        leading ``v`` columns of ``x``, as in :func:`_ridge_prefixes`, with the
+        sides fixed at the fitted ones.
+    max_iter : int
+
+    Returns
+    -------
+    a, b : ndarray (D,)
+    c : float
+    signs : ndarray (n,) of +-1.0
+    prefixes : list of (a_v (v,), b_v (v,), c_v), one per size
+    n_iter : int
+        Iterations run (``max_iter`` if the sides still changed at the end).
+    """
+    signs = np.where(np.asarray(start, dtype=np.float64) < 0, -1.0, 1.0)
+    D = Xs[0].shape[1]
+    n_iter = 0
+    for n_iter in range(1, int(max_iter) + 1):
+        gram, cross, m, y_mean = _side_moments(Xs, ys, signs)
+        ((coef, c),) = _solve_prefixes(gram, cross[:, None], m, np.array([y_mean]), lam, [2 * D])
+        a, b, c = coef[0, :D], coef[0, D:], float(c[0])
+        new = np.array([1.0 if np.dot(y - x @ a - c, x @ b) >= 0 else -1.0 for x, y in zip(Xs, ys)])
+        if np.array_equal(new, signs):
+            break
+        signs = new
+    gram, cross, m, y_mean = _side_moments(Xs, ys, signs)
+    ((coef, c),) = _solve_prefixes(gram, cross[:, None], m, np.array([y_mean]), lam, [2 * D])
+    a, b, c = coef[0, :D], coef[0, D:], float(c[0])
+    prefixes = []
+    if len(sizes):
+        # frame-major order of [x, s x]: frame i's F features of x, then its F of s x, so that the
+        # window cut after t + L is a prefix of the columns
+        f = int(n_features)
+        frames = D // f
+        order = np.concatenate([np.r_[i * f : (i + 1) * f, D + i * f : D + (i + 1) * f] for i in range(frames)])
+        g, x_cross, mm = gram[np.ix_(order, order)], cross[order][:, None], m[order]
+        for v in sizes:
+            ((cv, iv),) = _solve_prefixes(g, x_cross, mm, np.array([y_mean]), lam, [2 * v])
+            full = np.zeros(2 * D)
+            full[order[: 2 * v]] = cv[0]
+            prefixes.append((full[:v], full[D : D + v], float(iv[0])))
+    return a, b, c, signs, prefixes, n_iter
 
 
 def _ridge(X: np.ndarray, Y: np.ndarray, lam: float) -> tuple[np.ndarray, np.ndarray]:
@@ -164,6 +258,10 @@ class PoseRegression:
     cluster_half_width : int in [0, half_width] or None
         ``c``: the corrections ``D_k`` use the frames ``t - c ... t + c``
         only (zero coefficients elsewhere). None (default): the whole window.
+    lateral_side : bool, default False
+        Give yaw and roll a per-sentence side (see the module notes).
+    max_side_iter : int, default 50
+        Iteration cap of the side fit's hard EM.
 
     Attributes
     ----------
@@ -189,14 +287,23 @@ class PoseRegression:
         :meth:`lookahead_map`).
     lookahead_intercept_ : ndarray (E, w, 3) or None
         Their intercepts.
+    side_coef_ : ndarray (E, 3, D)
+        ``B`` per emotion (zero for pitch, and everywhere without a lateral side).
+    lookahead_side_coef_ : ndarray (E, w, 3, D) or None
+        ``B`` of the truncated maps.
+    side_counts_ : ndarray of int64 (E, 3, 2)
+        Training sentences on side +1 and -1 per emotion and angle.
     """
 
     _ARRAY_FIELDS = ("coef", "intercept", "cluster_coef", "cluster_intercept", "n_frames", "pooled")
     _LOOKAHEAD_FIELDS = ("lookahead_coef", "lookahead_intercept")
 
     def __init__(self, *, half_width: int = 15, lam_global: float = 10.0, lam_cluster: float = 3000.0, min_frames: int = 60,
-                 cluster_shrink: float | Sequence[float] = 1.0, cluster_half_width: int | None = None):
+                 cluster_shrink: float | Sequence[float] = 1.0, cluster_half_width: int | None = None,
+                 lateral_side: bool = False, max_side_iter: int = 50):
         self.half_width = half_width
+        self.lateral_side = lateral_side
+        self.max_side_iter = max_side_iter
         self.lam_global = lam_global
         self.lam_cluster = lam_cluster
         self.min_frames = min_frames
@@ -212,6 +319,9 @@ class PoseRegression:
                 raise InputError(f"{name}: expected a finite ridge penalty > 0, got {v!r}")
         shrink_factors(self.cluster_shrink)
         self._cluster_width()
+        if not isinstance(self.lateral_side, (bool, np.bool_)):
+            raise InputError(f"lateral_side: expected True or False, got {self.lateral_side!r}")
+        _check_int(self.max_side_iter, "max_side_iter", 1)
 
     def _cluster_width(self) -> int:
         """``cluster_half_width`` with None resolved to ``half_width`` (InputError if outside [0, half_width])."""
@@ -286,6 +396,10 @@ class PoseRegression:
         cols = self.cluster_columns()
         self.lookahead_coef_ = np.zeros((E, w, 3, D))
         self.lookahead_intercept_ = np.zeros((E, w, 3))
+        self.side_coef_ = np.zeros((E, 3, D))
+        self.lookahead_side_coef_ = np.zeros((E, w, 3, D))
+        self.side_counts_ = np.zeros((E, 3, 2), dtype=np.int64)  # sentences on side +1, -1
+        self.side_counts_[:, 0, 0] = [len(by_emotion[e]) for e in self.emotions_]
         for j, e in enumerate(self.emotions_):
             idx = by_emotion[e]
             X = np.concatenate([stack_window(prosody[i], self.half_width) for i in idx])
@@ -298,6 +412,10 @@ class PoseRegression:
                 self.lookahead_coef_[j, lag, :, : coef.shape[1]] = coef
                 self.lookahead_intercept_[j, lag] = intercept
             residual = Y - X @ self.coef_[j].T
+            if self.lateral_side:
+                side = np.ones_like(Y)  # per frame, the sentence's side of each angle (pitch always +1)
+                self._fit_sides(j, X, Y, [len(poses[i]) for i in idx], sizes, side)
+                residual = Y - X @ self.coef_[j].T - side * (X @ self.side_coef_[j].T)
             self.n_frames_[j] = np.bincount(L, minlength=K)
             for k in range(K):
                 if self.n_frames_[j, k] < self.min_frames:
@@ -315,6 +433,28 @@ class PoseRegression:
                 self.cluster_coef_[:, :, d] *= s
         return self
 
+    def _fit_sides(self, j: int, X: np.ndarray, Y: np.ndarray, lengths, sizes, side: np.ndarray) -> None:
+        """The lateral-side maps of emotion ``j`` (yaw and roll rows), filling ``side`` with each frame's side."""
+        cuts = np.cumsum(lengths)[:-1]
+        Xs, Ys = np.split(X, cuts), np.split(Y, cuts)
+        f = self.n_features_
+        for d in (1, 2):
+            # start: the side on which the angle moves with the nods (its covariance with pitch)
+            start = [np.dot(y[:, 0] - y[:, 0].mean(), y[:, d] - y[:, d].mean()) for y in Ys]
+            a, b, c, signs, prefixes, _ = fit_lateral_side(
+                Xs, [y[:, d] for y in Ys], start, float(self.lam_global), n_features=f, sizes=sizes[:-1],
+                max_iter=int(self.max_side_iter),
+            )
+            self.coef_[j, d], self.side_coef_[j, d], self.intercept_[j, d] = a, b, c
+            for lag, (av, bv, cv) in enumerate(prefixes):
+                self.lookahead_coef_[j, lag, d] = 0.0
+                self.lookahead_side_coef_[j, lag, d] = 0.0
+                self.lookahead_coef_[j, lag, d, : av.size] = av
+                self.lookahead_side_coef_[j, lag, d, : bv.size] = bv
+                self.lookahead_intercept_[j, lag, d] = cv
+            self.side_counts_[j, d] = [int(np.sum(signs > 0)), int(np.sum(signs < 0))]
+            side[:, d] = np.repeat(signs, lengths)
+
     # ------------------------------------------------------------- predict
     def _check_fitted(self) -> None:
         if not hasattr(self, "coef_"):
@@ -327,21 +467,51 @@ class PoseRegression:
             raise InputError(f"emotion: the pose regression has no {e!r} model; it was fitted on {', '.join(self.emotions_)}")
         return self.emotions_.index(e)
 
-    def lookahead_map(self, emotion, lookahead: int) -> tuple[np.ndarray, np.ndarray]:
+    def lookahead_map(self, emotion, lookahead: int, *, side=None) -> tuple[np.ndarray, np.ndarray]:
         """The pooled map for a caller that sees ``lookahead`` frames past ``t``: (coef (3, D), intercept (3,)).
 
         At ``lookahead >= w``, or for a regression stored without the
         truncated maps, this is the full map (``coef_``, ``intercept_``);
         below, the map fitted on the window cut after ``t + lookahead``,
-        whose columns of the later frames are zero.
+        whose columns of the later frames are zero. ``side`` (see
+        :meth:`predict`) is folded into the coefficients.
         """
         j = self._index(emotion)
         L = _check_int(lookahead, "lookahead", 0)
-        if L >= int(self.half_width) or self.lookahead_coef_ is None:
-            return self.coef_[j], self.intercept_[j]
-        return self.lookahead_coef_[j, L], self.lookahead_intercept_[j, L]
+        sd = self._side(side)
+        full = L >= int(self.half_width) or self.lookahead_coef_ is None
+        coef, intercept = (self.coef_[j], self.intercept_[j]) if full else (self.lookahead_coef_[j, L], self.lookahead_intercept_[j, L])
+        if self.lateral_side:
+            coef = coef + sd[:, None] * (self.side_coef_[j] if full else self.lookahead_side_coef_[j, L])
+        return coef, intercept
 
-    def predict(self, prosody, emotion) -> np.ndarray:
+    def _side(self, side) -> np.ndarray:
+        """``side`` as three floats +-1 (pitch +1); None: (1, 1, 1)."""
+        if side is None:
+            return np.ones(3)
+        v = np.asarray(side, dtype=np.float64)
+        if v.shape == (2,):
+            v = np.concatenate([[1.0], v])
+        if v.shape != (3,) or not np.all(np.abs(v) == 1.0) or v[0] != 1.0:
+            raise InputError(f"side: expected +1 or -1 for yaw and roll (two numbers, or three with pitch +1), got {side!r}")
+        return v
+
+    def side_probability(self, emotion) -> np.ndarray:
+        """Posterior mean probability of side +1 for pitch, yaw, roll: ``(1 + n_+) / (2 + n)`` (uniform prior).
+
+        ``n_+`` and ``n`` count the emotion's training sentences on side +1 and
+        in all (:attr:`side_counts_`); pitch has no side (1). Without a
+        lateral side every row is 1.
+        """
+        j = self._index(emotion)
+        if not self.lateral_side:
+            return np.ones(3)
+        c = self.side_counts_[j].astype(np.float64)
+        p = (1.0 + c[:, 0]) / (2.0 + c.sum(axis=1))
+        p[0] = 1.0
+        return p
+
+    def predict(self, prosody, emotion, *, side=None) -> np.ndarray:
         """``E[y_t | x_t, k]`` for every frame and cluster.
 
         Parameters
@@ -349,6 +519,11 @@ class PoseRegression:
         prosody : array_like, shape (T, F)
             z-normalised prosody at 60 Hz.
         emotion : str
+        side : array_like of two (yaw, roll) or three +-1, optional
+            The sentence's lateral side (``lateral_side=True``): the sign of
+            ``x_t B^T``. None: +1, the side on which yaw and roll move with
+            the nods in most training sentences' start (both sides are
+            equally plausible a priori; :meth:`side_probability`).
 
         Returns
         -------
@@ -356,14 +531,15 @@ class PoseRegression:
             Degrees.
         """
         j, z = self._prosody(prosody, emotion)
+        sd = self._side(side)
         if z.shape[0] <= PREDICT_BLOCK:
-            return self._predict(stack_window(z, self.half_width), j)
+            return self._predict(stack_window(z, self.half_width), j, sd)
         out = np.empty((z.shape[0], self.n_clusters_, 3))
         for a, b, X in self._blocks(z):
-            out[a:b] = self._predict(X, j)
+            out[a:b] = self._predict(X, j, sd)
         return out
 
-    def predict_weighted(self, prosody, emotion, weights) -> np.ndarray:
+    def predict_weighted(self, prosody, emotion, weights, *, side=None) -> np.ndarray:
         """``sum_k weights_tk E[y_t | x_t, k]``, e.g. the MMSE pose under cluster posteriors.
 
         Equals ``np.einsum("tk,tkj->tj", weights, self.predict(prosody, emotion))``
@@ -376,6 +552,8 @@ class PoseRegression:
         prosody : array_like, shape (T, F)
         emotion : str
         weights : array_like, shape (T, K)
+        side : optional
+            As in :meth:`predict`.
 
         Returns
         -------
@@ -383,14 +561,15 @@ class PoseRegression:
             Degrees.
         """
         j, z = self._prosody(prosody, emotion)
+        sd = self._side(side)
         w = np.asarray(weights, dtype=np.float64)
         if w.shape != (z.shape[0], self.n_clusters_):
             raise InputError(f"weights: expected shape ({z.shape[0]}, {self.n_clusters_}), got {w.shape}")
         if z.shape[0] <= PREDICT_BLOCK:
-            return np.einsum("tk,tkj->tj", w, self._predict(stack_window(z, self.half_width), j))
+            return np.einsum("tk,tkj->tj", w, self._predict(stack_window(z, self.half_width), j, sd))
         out = np.empty((z.shape[0], 3))
         for a, b, X in self._blocks(z):
-            out[a:b] = np.einsum("tk,tkj->tj", w[a:b], self._predict(X, j))
+            out[a:b] = np.einsum("tk,tkj->tj", w[a:b], self._predict(X, j, sd))
         return out
 
     def _prosody(self, prosody, emotion) -> tuple[int, np.ndarray]:
@@ -400,8 +579,10 @@ class PoseRegression:
             raise InputError(f"prosody: expected shape (T, {self.n_features_}), got {z.shape}")
         return j, z
 
-    def _predict(self, X: np.ndarray, j: int) -> np.ndarray:
+    def _predict(self, X: np.ndarray, j: int, side: np.ndarray) -> np.ndarray:
         pooled = X @ self.coef_[j].T  # (T, 3)
+        if self.lateral_side:
+            pooled = pooled + side * (X @ self.side_coef_[j].T)
         cols = self.cluster_columns()  # D_k is zero elsewhere
         return pooled[:, None, :] + self.cluster_intercept_[j][None] + np.einsum("td,kqd->tkq", X[:, cols], self.cluster_coef_[j][..., cols])
 
@@ -429,6 +610,12 @@ class PoseRegression:
         out["cluster_shrink"] = np.array(shrink[0]) if _is_one_number(self.cluster_shrink) else np.array(shrink)
         out["n_features"] = np.array(int(self.n_features_), dtype=np.int64)
         out["cluster_half_width"] = np.array(self._cluster_width(), dtype=np.int64)
+        if self.lateral_side:
+            out["lateral_side"] = np.array(1, dtype=np.int64)
+            out["side_coef"] = np.array(self.side_coef_, copy=True)
+            out["side_counts"] = np.array(self.side_counts_, copy=True)
+            if self.lookahead_coef_ is not None:
+                out["lookahead_side_coef"] = np.array(self.lookahead_side_coef_, copy=True)
         return out
 
     @classmethod
@@ -454,6 +641,11 @@ class PoseRegression:
                 settings["cluster_half_width"] = np.asarray(arrays["cluster_half_width"]).item()
             except ValueError:
                 raise FileFormatError("pose regression arrays: cluster_half_width must be a scalar") from None
+        if "lateral_side" in arrays:  # absent from arrays written before the setting existed, and when off
+            flag = np.asarray(arrays["lateral_side"])
+            if flag.shape != () or flag.dtype.kind not in "iub" or int(flag) not in (0, 1):
+                raise FileFormatError("pose regression arrays: lateral_side must be 0 or 1")
+            settings["lateral_side"] = bool(int(flag))
         self = cls(**settings)
         try:
             self._check_settings()
@@ -503,6 +695,27 @@ class PoseRegression:
                 if value.dtype.kind != "f" or not np.all(np.isfinite(value)):
                     raise FileFormatError(f"pose regression arrays: {name} must be finite floats")
                 setattr(self, name + "_", value.astype(np.float64))
+        self.side_coef_ = np.zeros((E, 3, D))
+        self.side_counts_ = np.zeros((E, 3, 2), dtype=np.int64)
+        self.lookahead_side_coef_ = None if self.lookahead_coef_ is None else np.zeros_like(self.lookahead_coef_)
+        if self.lateral_side:
+            need = [("side_coef", (E, 3, D), "f"), ("side_counts", (E, 3, 2), "iu")]
+            if self.lookahead_coef_ is not None:
+                need.append(("lookahead_side_coef", (E, self.half_width, 3, D), "f"))
+            for name, shape, kinds in need:
+                if name not in arrays:
+                    raise FileFormatError(f"pose regression arrays: lateral_side is set but {name!r} is missing")
+                value = np.asarray(arrays[name])
+                if value.shape != shape or value.dtype.kind not in kinds or not np.all(np.isfinite(value)):
+                    raise FileFormatError(f"pose regression arrays: {name} must be finite numbers of shape {shape}, got {value.shape}")
+                if name == "side_counts" and np.any(value < 0):
+                    raise FileFormatError("pose regression arrays: side_counts must be >= 0")
+            self.side_coef_ = np.asarray(arrays["side_coef"], dtype=np.float64)
+            self.side_counts_ = np.asarray(arrays["side_counts"], dtype=np.int64)
+            if self.lookahead_coef_ is not None:
+                self.lookahead_side_coef_ = np.asarray(arrays["lookahead_side_coef"], dtype=np.float64)
+            if np.any(self.side_coef_[:, 0] != 0):
+                raise FileFormatError("pose regression arrays: side_coef must be zero for pitch")
         return self
 
 

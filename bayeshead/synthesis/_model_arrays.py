@@ -75,6 +75,7 @@ def model_from_arrays(cls, meta: dict, arrays: dict):
     # ... and before these: cluster corrections on the whole window, no prominence features
     settings.setdefault("cluster_window", settings.get("window", 15))
     settings.setdefault("prominence", [])
+    settings.setdefault("lateral_side", False)  # ... and before this one: no lateral side
     try:
         self = cls(**settings)
         self.means_ = np.asarray(arrays["codebook_means"], dtype=np.float64)
@@ -137,13 +138,13 @@ def model_from_arrays(cls, meta: dict, arrays: dict):
         reg = PoseRegression.from_arrays({k[5:]: v for k, v in arrays.items() if k.startswith("pose_")})
         wanted = (self.window, float(self.lam_global), float(self.lam_cluster), self.min_cluster_frames,
                   shrink_factors(self._method_cluster_shrink()), self._method_cluster_window(), self.emotions_, self.n_clusters,
-                  len(PROSODY_FEATURES) + 2 * len(self._method_prominence()))
+                  len(PROSODY_FEATURES) + 2 * len(self._method_prominence()), self._method_lateral_side())
         found = (reg.half_width, reg.lam_global, reg.lam_cluster, reg.min_frames, shrink_factors(reg.cluster_shrink),
-                 reg._cluster_width(), reg.emotions_, reg.n_clusters_, reg.n_features_)
+                 reg._cluster_width(), reg.emotions_, reg.n_clusters_, reg.n_features_, bool(reg.lateral_side))
         if wanted != found:
             raise FileFormatError(
                 "model.json: settings (window, lam_global, lam_cluster, min_cluster_frames, cluster_shrink, cluster_window, "
-                f"emotions, n_clusters, features) {wanted} do not describe the pose regression arrays {found}"
+                f"emotions, n_clusters, features, lateral_side) {wanted} do not describe the pose regression arrays {found}"
             )
         self.pose_regression_ = reg
     self._composites = {}

@@ -79,6 +79,11 @@ REGRESSION_CLUSTER_SHRINK = (0.5, 1.0, 1.0)
 """Default ``cluster_shrink`` (pitch, yaw, roll): the pitch rows of the pose regression's cluster
 corrections halved toward the pooled map (docs/method/model.md has the measurements)."""
 
+REGRESSION_LATERAL_SIDE = False
+"""Default ``lateral_side``: off. On, the pose regression gives yaw and roll a per-sentence side (the
+sign of their accent-driven part), fitted by hard EM and drawn per take; measured on the protocol it
+narrows the margin over the mismatched-prosody baseline (docs/method/model.md), so it is an option."""
+
 REGRESSION_CLUSTER_WINDOW = 0
 """Default ``cluster_window``: the pose regression's cluster corrections see the current prosody
 frame only, while the pooled map sees the whole window (docs/method/model.md has the measurements)."""
@@ -198,6 +203,12 @@ class HeadMotionSynthesizer:
         regression's window; the HMMs do not see them. ``()``: the prosody
         window alone. None (default):
         :data:`~bayeshead.features.prominence.DEFAULT_TIME_CONSTANTS`.
+    lateral_side : bool or None
+        ``method="regression"``: a per-sentence side for yaw and roll in the
+        pose regression (``lateral_side`` of
+        :class:`~bayeshead.models.pose_regression.PoseRegression`), drawn per
+        synthesis (:meth:`draw_side`). None (default):
+        :data:`REGRESSION_LATERAL_SIDE`, off.
     pseudo_count : float
         Dirichlet pseudo-count of the bigram estimates.
     max_iter, tol : int, float
@@ -253,6 +264,7 @@ class HeadMotionSynthesizer:
         cluster_shrink: float | tuple | None = None,
         cluster_window: int | None = None,
         prominence=None,
+        lateral_side: bool | None = None,
         pseudo_count: float = 0.5,
         max_iter: int = 100,
         tol: float = 1e-4,
@@ -275,6 +287,7 @@ class HeadMotionSynthesizer:
         self.cluster_shrink = cluster_shrink
         self.cluster_window = cluster_window
         self.prominence = prominence
+        self.lateral_side = lateral_side
         self.pseudo_count = pseudo_count
         self.max_iter = max_iter
         self.tol = tol
@@ -312,6 +325,8 @@ class HeadMotionSynthesizer:
             )
         if self.prominence is not None:
             check_time_constants(self.prominence)
+        if self.lateral_side is not None and not isinstance(self.lateral_side, (bool, np.bool_)):
+            raise InputError(f"lateral_side: expected None (the method's default), True or False, got {self.lateral_side!r}")
 
     def _method_insertion(self):
         """``insertion`` with None resolved: "auto" or a float."""
@@ -324,6 +339,12 @@ class HeadMotionSynthesizer:
         if self.cluster_shrink is None:
             return REGRESSION_CLUSTER_SHRINK
         return float(self.cluster_shrink) if _is_real(self.cluster_shrink) else shrink_factors(self.cluster_shrink)
+
+    def _method_lateral_side(self) -> bool:
+        """``lateral_side`` with None resolved: on for the regression method (never for the paper's)."""
+        if self.method != "regression":
+            return False
+        return REGRESSION_LATERAL_SIDE if self.lateral_side is None else bool(self.lateral_side)
 
     def _method_cluster_window(self) -> int:
         """``cluster_window`` with None resolved (never wider than ``window``)."""
@@ -414,7 +435,7 @@ class HeadMotionSynthesizer:
             self.pose_regression_ = PoseRegression(
                 half_width=self.window, lam_global=self.lam_global, lam_cluster=self.lam_cluster,
                 min_frames=self.min_cluster_frames, cluster_shrink=self._method_cluster_shrink(),
-                cluster_half_width=self._method_cluster_window(),
+                cluster_half_width=self._method_cluster_window(), lateral_side=self._method_lateral_side(),
             ).fit(
                 [self._regression_input(z) for z in prosody],
                 [motion_at_prosody_rate(u.motion)[: seg.n_frames] for u, seg in zip(corpus, segs)],
@@ -586,7 +607,7 @@ class HeadMotionSynthesizer:
             raise InputError(f"n_frames: expected an integer >= 1, got {n_frames!r}")
         return self._base(z, e, int(n))
 
-    def _base(self, z, e, n_frames, log_em=None, engine: str = "auto") -> BaseTrajectory:
+    def _base(self, z, e, n_frames, log_em=None, engine: str = "auto", side=None) -> BaseTrajectory:
         """:meth:`base_trajectory` from normalised prosody ``z`` (and its emissions, if at hand)."""
         if log_em is None:
             log_em = self.hmms_.emission_log_likelihood(z, e)
@@ -597,7 +618,7 @@ class HeadMotionSynthesizer:
             poses = self.means_[path]
         else:
             gamma = comp.forward_backward(log_em, engine=engine).cluster_posteriors
-            poses = upsample_poses(self.pose_regression_.predict_weighted(self._regression_input(z), e, gamma), n_frames)
+            poses = upsample_poses(self.pose_regression_.predict_weighted(self._regression_input(z), e, gamma, side=side), n_frames)
         return BaseTrajectory(dec.clusters, path, poses, float(dec.log_prob))
 
     def cluster_poses(self, prosody, emotion, clusters_60, *, speaker=None) -> np.ndarray:
@@ -620,7 +641,7 @@ class HeadMotionSynthesizer:
         e = self._emotion(emotion)
         return self._cluster_poses(self.normalize_prosody(prosody, speaker=speaker), e, clusters_60)
 
-    def _cluster_poses(self, z, e, clusters_60) -> np.ndarray:
+    def _cluster_poses(self, z, e, clusters_60, sides=None) -> np.ndarray:
         c = np.asarray(clusters_60)
         if c.ndim < 1 or c.shape[-1] != z.shape[0] or not np.issubdtype(c.dtype, np.integer) or (
             c.size and (c.min() < 0 or c.max() >= self.n_clusters)
@@ -631,11 +652,37 @@ class HeadMotionSynthesizer:
             )
         if self.method == "paper":
             return self.means_[c]
-        per = self.pose_regression_.predict(self._regression_input(z), e)  # (T', K, 3)
-        return per[np.arange(z.shape[0]), c]
+        x = self._regression_input(z)
+        frames = np.arange(z.shape[0])
+        if sides is None:
+            per = self.pose_regression_.predict(x, e)  # (T', K, 3)
+            return per[frames, c]
+        # one side (pitch, yaw, roll of +-1) per path: paths (n, T'), sides (n, 3)
+        sides = np.asarray(sides, dtype=np.float64)
+        out = np.empty((*c.shape, 3))
+        for row in np.unique(sides, axis=0):
+            sel = np.all(sides == row, axis=1)
+            out[sel] = self.pose_regression_.predict(x, e, side=row)[frames, c[sel]]
+        return out
+
+    def draw_side(self, emotion, rng=None):
+        """A sentence's lateral side (pitch, yaw, roll of +-1) from its posterior predictive; None without one.
+
+        The pose regression's yaw and roll have a per-sentence side
+        (``lateral_side``); the prosody does not tell it, so a take draws it
+        with the probability of :meth:`PoseRegression.side_probability
+        <bayeshead.models.pose_regression.PoseRegression.side_probability>`.
+        """
+        e = self._emotion(emotion)
+        reg = getattr(self, "pose_regression_", None)
+        if reg is None or not reg.lateral_side:
+            return None
+        side = np.where(as_generator(rng).random(3) < reg.side_probability(e), 1.0, -1.0)
+        side[0] = 1.0
+        return side
 
     def synthesize(
-        self, prosody, emotion, *, speaker=None, alpha=None, n_frames=None, rng=None, engine: str = "auto"
+        self, prosody, emotion, *, speaker=None, alpha=None, n_frames=None, rng=None, engine: str = "auto", side=None
     ) -> Synthesis:
         """Head motion for one utterance: the deterministic base path plus colored noise.
 
@@ -652,7 +699,7 @@ class HeadMotionSynthesizer:
         n_frames : int, optional
             Output length at 120 Hz (default ``2 T'``).
         rng : Generator, int or None
-            Seed of the colored noise (irrelevant when alpha = 0).
+            Seed of the colored noise and of the lateral side.
         engine : {"auto", "numba", "numpy"}
             The loops of the decoder (:meth:`CompositeHMM.viterbi
             <bayeshead.models.composite.CompositeHMM.viterbi>`) and of SQUAD:
@@ -661,14 +708,20 @@ class HeadMotionSynthesizer:
             which spares the memory of its compiler (about 100 MB) and is as
             fast on short utterances, numba is faster on long ones (about
             1.5 times on 30 minutes of audio).
+        side : two (yaw, roll) or three +-1, optional
+            The sentence's lateral side (models with ``lateral_side``): None
+            draws it from ``rng`` (:meth:`draw_side`), before the noise.
         """
         e = self._emotion(emotion)
         a = _check_alpha(self.alpha if alpha is None else alpha)
         z = self.normalize_prosody(prosody, speaker=speaker)
         n = self._check_n_frames(n_frames, z.shape[0])
-        base = self._base(z, e, n, engine=engine)
+        gen = as_generator(rng)
+        if side is None:
+            side = self.draw_side(e, gen)
+        base = self._base(z, e, n, engine=engine, side=side)
         traj = synthesize_pose_trajectory(
-            base.poses, base.clusters, self.covariances_, alpha=a, step=self.key_step_, rng=as_generator(rng),
+            base.poses, base.clusters, self.covariances_, alpha=a, step=self.key_step_, rng=gen,
             return_intermediate=True, engine=engine,
         )
         return Synthesis(traj.angles, base.clusters, base.clusters_60, traj, e, a, base.log_prob)
@@ -717,6 +770,7 @@ class HeadMotionSynthesizer:
             "cluster_shrink": _json_shrink(self._method_cluster_shrink()),
             "cluster_window": self._method_cluster_window(),
             "prominence": [float(t) for t in self._method_prominence()],
+            "lateral_side": self._method_lateral_side(),
             "pseudo_count": float(self.pseudo_count),
             "max_iter": int(self.max_iter),
             "tol": float(self.tol),
