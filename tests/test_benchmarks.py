@@ -135,3 +135,28 @@ def test_ceiling_rerenders_the_corpus_and_orders_its_variants():
         assert r["n"] >= 2
         assert r["ceiling"] >= r["pitch_only"] - 1e-12
         assert all(0.0 <= r[k] <= 1.0 + 1e-12 for k in (*ceiling.VARIANTS, "other_recording"))
+
+
+def test_bench_live_quality_and_cost_on_a_few_blocks(demo_model, tmp_path, monkeypatch):
+    """benchmarks/bench_live.py's measurements on two sentences: the rows and groups it reports, a
+    figure, and a measured lag (audio pushed minus pose time) that never exceeds the declared delay."""
+    sys.path.insert(0, str(BENCH))
+    try:
+        import bench_live
+    finally:
+        sys.path.remove(str(BENCH))
+    monkeypatch.setattr(bench_live, "LOOKAHEADS", (0.0, 0.5))
+    items = bench_live._wavs(1, tmp_path)
+    items = [items[0], next(i for i in items if bench_live._group(i[0]) == "crema_d")]
+    q = bench_live.quality(demo_model, items)
+    assert q["n_sentences"] == 2 and [r["lookahead_s"] for r in q["rows"]] == [0.0, 0.5]
+    for row in q["rows"]:
+        assert set(bench_live.GROUPS) <= set(row)
+        assert 0.0 <= row["cca_min"] <= row["cca_median"] <= 1.0 + 1e-12
+        assert row["table1_max_abs_dev"] == max(abs(v) for v in row["table1_rel_dev"].values())
+    bench_live.figure(q, tmp_path / "live_quality.png")
+    assert (tmp_path / "live_quality.png").stat().st_size > 0
+    c = bench_live.cost(demo_model, 2.0)
+    assert c["blocks"] == (2 * 16000 - 1600 + 159) // 160
+    assert 0.0 < c["measured_max_lag_s"] <= c["delay_s"] + 1e-9
+    assert c["median_ms"] <= c["p99_ms"] <= c["max_ms"]
