@@ -613,7 +613,7 @@ def register(sub) -> None:
     p.add_argument(
         "--lateral-side", action=argparse.BooleanOptionalAction, default=None,
         help="regression method: give yaw and roll a per-sentence side (the sign of their accent-driven "
-        "motion), fitted by hard EM and drawn per take (default: on)",
+        "motion), fitted by hard EM and drawn per take (default: off; see docs/method/model.md)",
     )
     p.add_argument(
         "--test-fraction", type=T.unit_interval_open_right, default=0.25, metavar="F",

@@ -149,7 +149,7 @@ def _side_moments(Xs, ys, signs):
     X_all = np.concatenate(Xs)
     y_all = np.concatenate(ys)
     plus = [x for x, sg in zip(Xs, signs) if sg > 0]
-    n, d = X_all.shape
+    n = X_all.shape[0]
     g_all = X_all.T @ X_all
     g_plus = np.concatenate(plus).T @ np.concatenate(plus) if plus else np.zeros_like(g_all)
     g_side = 2.0 * g_plus - g_all  # sum_i s_i X_i^T X_i
@@ -167,8 +167,8 @@ def fit_lateral_side(Xs, ys, start, lam: float, *, n_features: int, sizes=(), ma
     Hard EM (alternating least squares): given the sides, ``(a, b, c)`` is a
     ridge regression on ``[x, s x]`` (penalty ``lam`` on ``a`` and ``b``,
     intercept free); given the map, each sentence takes the side of smaller
-    squared error, ``s = sign(sum_t (y_t - x_t a - c) x_t b)``. The squared
-    error never increases, so the sides settle in a few iterations.
+    squared error, ``s = sign(sum_t (y_t - x_t a - c) x_t b)``. Neither step
+    raises the penalised squared error, so the sides settle in a few iterations.
 
     Parameters
     ----------
@@ -521,9 +521,10 @@ class PoseRegression:
         emotion : str
         side : array_like of two (yaw, roll) or three +-1, optional
             The sentence's lateral side (``lateral_side=True``): the sign of
-            ``x_t B^T``. None: +1, the side on which yaw and roll move with
-            the nods in most training sentences' start (both sides are
-            equally plausible a priori; :meth:`side_probability`).
+            ``x_t B^T``. None: +1 (``B`` is oriented as the fit's start: the
+            side on which the angle moves with the nods). The prosody does
+            not tell the side; :meth:`side_probability` gives its posterior
+            predictive.
 
         Returns
         -------

@@ -341,7 +341,7 @@ class HeadMotionSynthesizer:
         return float(self.cluster_shrink) if _is_real(self.cluster_shrink) else shrink_factors(self.cluster_shrink)
 
     def _method_lateral_side(self) -> bool:
-        """``lateral_side`` with None resolved: on for the regression method (never for the paper's)."""
+        """``lateral_side`` with None resolved: :data:`REGRESSION_LATERAL_SIDE` (off) for the regression method, never for the paper's."""
         if self.method != "regression":
             return False
         return REGRESSION_LATERAL_SIDE if self.lateral_side is None else bool(self.lateral_side)
@@ -699,7 +699,8 @@ class HeadMotionSynthesizer:
         n_frames : int, optional
             Output length at 120 Hz (default ``2 T'``).
         rng : Generator, int or None
-            Seed of the colored noise and of the lateral side.
+            Seed of the colored noise (irrelevant when alpha = 0) and of the
+            lateral side (models with ``lateral_side``).
         engine : {"auto", "numba", "numpy"}
             The loops of the decoder (:meth:`CompositeHMM.viterbi
             <bayeshead.models.composite.CompositeHMM.viterbi>`) and of SQUAD:
