@@ -1,8 +1,10 @@
 """Calibration of (alpha, gains) by Bayesian synthetic likelihood: simulator, likelihood, emcee, files.
 
 Fast tests use a toy codebook (4 clusters) and a small model (2 emotions x
-8 sentences); the statistical validations (parameter recovery, simulation-
-based calibration, the shipped corpus) are marked slow.
+8 sentences); the statistical validations (parameter recovery, the shipped
+corpus) are marked slow. The simulation-based calibration is in
+tests/test_calibration_sbc_*.py (tests/_sbc.py), one file per variant, so
+that the two five-minute runs can go to different workers.
 """
 from __future__ import annotations
 
@@ -42,6 +44,8 @@ from bayeshead.bayes.simulator import (
 from bayeshead.demo import load_demo_corpus
 from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer
 from bayeshead.synthesis.trajectory import apply_amplitude, synthesize_trajectory
+
+from _sbc import observed_from_model, small_model
 
 N_STATS = len(STATISTICS)
 
@@ -94,10 +98,9 @@ def demo_corpus():
 
 
 @pytest.fixture(scope="module")
-def small(demo_corpus):
+def small():
     """A small model (2 emotions x 8 sentences, K = 8) and its corpus; every sentence is training data."""
-    corpus = demo_corpus.select(sentence=demo_corpus.sentences[:8], emotion=["neutral", "anger"])
-    return HeadMotionSynthesizer(n_clusters=8, rng=0).fit(corpus), corpus
+    return small_model()
 
 
 @pytest.fixture(scope="module")
@@ -557,12 +560,6 @@ def _binomial_region(n: int, p: float, level: float = 0.999) -> tuple[int, int]:
     return lo, hi
 
 
-def _observed_from_model(sim_paths, means, cov, theta, rng, **base):
-    """The statistics of one synthesis at theta with fresh noise (not the simulator's draws)."""
-    fresh = build_simulator(sim_paths, means, cov, n_replicates=1, rng=rng, surrogate=False, **base)
-    return fresh.simulate(theta[None], exact=True)[0, 0]
-
-
 @pytest.mark.slow
 def test_parameter_recovery_coverage(small):
     """Plain synthetic likelihood (no discrepancy), 6 decoded sentences, a known theta: over 20
@@ -577,7 +574,7 @@ def test_parameter_recovery_coverage(small):
     n_trials, hits = 20, np.zeros(4, dtype=int)
     for t in range(n_trials):
         gen = np.random.default_rng([2024, t])
-        obs = _observed_from_model(paths, model.means_, model.covariances_, truth, gen, **base)
+        obs = observed_from_model(paths, model.means_, model.covariances_, truth, gen, **base)
         sim = build_simulator(paths, model.means_, model.covariances_, n_replicates=20, rng=gen, **base)
         post = sample_posterior(sim, obs, prior=prior, n_walkers=16, n_steps=600, rng=gen)
         flat = post.samples.reshape(-1, 4)
@@ -586,37 +583,6 @@ def test_parameter_recovery_coverage(small):
     low, high = _binomial_region(n_trials, 0.9)
     print(f"90 % interval coverage per parameter {dict(zip(PARAMETERS, hits.tolist()))} of {n_trials}, accepted [{low}, {high}]")
     assert np.all((hits >= low) & (hits <= high)), f"coverage {hits} of {n_trials}, accepted [{low}, {high}]"
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("discrepancy", [None, 0.2], ids=["plain", "discrepancy"])
-def test_simulation_based_calibration(small, discrepancy):
-    """Talts et al. (2018): theta drawn from the prior, data from the model with fresh noise (times
-    exp(delta eps) with the discrepancy), posterior by emcee; the rank of each true parameter among
-    L = 19 posterior draws (picked at random from the thinned chain) is uniform on 0..19. Chi-square
-    on 5 bins of 4 ranks over 60 trials (12 expected per bin), p > 0.001 for every parameter."""
-    model, corpus = small
-    sents = emotion_sentences(model, corpus, "neutral")
-    paths, base = sents.paths[:6], {"poses": sents.poses[:6], "step": sents.step}
-    prior = Prior(discrepancy_scale=discrepancy)
-    n_trials, n_draws = 60, 19
-    ranks = np.zeros((n_trials, prior.ndim), dtype=int)
-    for t in range(n_trials):
-        gen = np.random.default_rng([1802, t])  # trials independent of how many draws the others used
-        truth = to_theta(prior.sample(1, rng=gen))[0]
-        obs = _observed_from_model(paths, model.means_, model.covariances_, truth[:4], gen, **base)
-        if discrepancy is not None:
-            obs = obs * np.exp(truth[4] * gen.standard_normal(N_STATS))
-        sim = build_simulator(paths, model.means_, model.covariances_, n_replicates=20, rng=gen, **base)
-        post = sample_posterior(sim, obs, prior=prior, n_walkers=16, n_steps=500, thin=5, rng=gen)
-        flat = post.samples.reshape(-1, prior.ndim)
-        pick = flat[gen.choice(flat.shape[0], size=n_draws, replace=False)]
-        ranks[t] = np.sum(pick < truth, axis=0)
-    for j, name in enumerate(prior.names):
-        counts = np.bincount(ranks[:, j] // 4, minlength=5)
-        p = stats.chisquare(counts).pvalue
-        print(f"SBC {name}: rank counts {counts.tolist()}, chi-square p = {p:.3g}")
-        assert p > 1e-3, f"{name}: rank counts {counts.tolist()}, chi-square p = {p:.2g}"
 
 
 @pytest.mark.slow
