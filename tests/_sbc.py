@@ -57,5 +57,3 @@ def check_simulation_based_calibration(small, discrepancy):
         p = stats.chisquare(counts).pvalue
         print(f"SBC {name}: rank counts {counts.tolist()}, chi-square p = {p:.3g}")
         assert p > 1e-3, f"{name}: rank counts {counts.tolist()}, chi-square p = {p:.2g}"
-
-

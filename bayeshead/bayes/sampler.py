@@ -239,8 +239,7 @@ def sample_takes(
     else:
         reg = getattr(model, "pose_regression_", None)
         if reg is not None and reg.lateral_side:  # each take's lateral side, from its posterior predictive
-            sides = np.where(gen.random((n, 3)) < reg.side_probability(e), 1.0, -1.0)
-            sides[:, 0] = 1.0
+            sides = reg.draw_sides(e, gen, n)
         poses = upsample_poses(model._cluster_poses(z, e, paths, sides), t120)
     angles = np.empty((n, t120, 3))
     for a_val in np.unique(alphas):  # one batched trajectory call per distinct alpha

@@ -58,6 +58,7 @@ import numpy as np
 from scipy import linalg
 
 from bayeshead._errors import BayesheadError, FileFormatError, InputError
+from bayeshead._random import as_generator
 from bayeshead.data.emotions import EMOTIONS, normalize_emotion
 
 __all__ = ["PREDICT_BLOCK", "PoseRegression", "shrink_factors", "stack_window", "upsample_poses"]
@@ -144,21 +145,29 @@ def _solve_prefixes(gram, cross, x_mean, y_mean, lam: float, sizes) -> list[tupl
     return out
 
 
-def _side_moments(Xs, ys, signs):
-    """Centred Gram, cross products and means of the design ``[X, s X]`` (one sign per sentence) for one angle."""
-    X_all = np.concatenate(Xs)
-    y_all = np.concatenate(ys)
-    plus = [x for x, sg in zip(Xs, signs) if sg > 0]
-    n = X_all.shape[0]
-    g_all = X_all.T @ X_all
-    g_plus = np.concatenate(plus).T @ np.concatenate(plus) if plus else np.zeros_like(g_all)
-    g_side = 2.0 * g_plus - g_all  # sum_i s_i X_i^T X_i
-    sx = np.concatenate([s * x for x, s in zip(Xs, signs)])
-    m = np.concatenate([X_all.sum(axis=0), sx.sum(axis=0)]) / n
-    gram = np.block([[g_all, g_side], [g_side, g_all]]) - n * np.outer(m, m)
-    y_mean = y_all.mean()
-    cross = np.concatenate([X_all.T @ y_all, sx.T @ y_all]) - n * m * y_mean
-    return gram, cross, m, y_mean
+class _SideMoments:
+    """Centred Gram matrix, cross products and means of the design ``[X, s X]`` (one sign per sentence) for
+    one angle; what does not depend on the signs is computed once."""
+
+    def __init__(self, Xs, ys):
+        self.Xs = Xs
+        X_all, y_all = np.concatenate(Xs), np.concatenate(ys)
+        self.n = X_all.shape[0]
+        self.g_all = X_all.T @ X_all
+        self.xy = X_all.T @ y_all
+        self.sums = np.stack([x.sum(axis=0) for x in Xs])  # per sentence
+        self.cross = np.stack([x.T @ y for x, y in zip(Xs, ys)])
+        self.y_mean = y_all.mean()
+
+    def __call__(self, signs):
+        plus = [x for x, sg in zip(self.Xs, signs) if sg > 0]
+        stacked = np.concatenate(plus) if plus else None
+        g_plus = stacked.T @ stacked if plus else np.zeros_like(self.g_all)
+        g_side = 2.0 * g_plus - self.g_all  # sum_i s_i X_i^T X_i
+        m = np.concatenate([self.sums.sum(axis=0), signs @ self.sums]) / self.n
+        gram = np.block([[self.g_all, g_side], [g_side, self.g_all]]) - self.n * np.outer(m, m)
+        cross = np.concatenate([self.xy, signs @ self.cross]) - self.n * m * self.y_mean
+        return gram, cross, m, self.y_mean
 
 
 def fit_lateral_side(Xs, ys, start, lam: float, *, n_features: int, sizes=(), max_iter: int = 50):
@@ -199,18 +208,22 @@ def fit_lateral_side(Xs, ys, start, lam: float, *, n_features: int, sizes=(), ma
     """
     signs = np.where(np.asarray(start, dtype=np.float64) < 0, -1.0, 1.0)
     D = Xs[0].shape[1]
+    moments = _SideMoments(Xs, ys)
+
+    def solve(signs):
+        gram, cross, m, y_mean = moments(signs)
+        ((coef, c),) = _solve_prefixes(gram, cross[:, None], m, np.array([y_mean]), lam, [2 * D])
+        return (gram, cross, m, y_mean), coef[0, :D], coef[0, D:], float(c[0])
+
+    stats, a, b, c = solve(signs)
     n_iter = 0
     for n_iter in range(1, int(max_iter) + 1):
-        gram, cross, m, y_mean = _side_moments(Xs, ys, signs)
-        ((coef, c),) = _solve_prefixes(gram, cross[:, None], m, np.array([y_mean]), lam, [2 * D])
-        a, b, c = coef[0, :D], coef[0, D:], float(c[0])
         new = np.array([1.0 if np.dot(y - x @ a - c, x @ b) >= 0 else -1.0 for x, y in zip(Xs, ys)])
         if np.array_equal(new, signs):
             break
         signs = new
-    gram, cross, m, y_mean = _side_moments(Xs, ys, signs)
-    ((coef, c),) = _solve_prefixes(gram, cross[:, None], m, np.array([y_mean]), lam, [2 * D])
-    a, b, c = coef[0, :D], coef[0, D:], float(c[0])
+        stats, a, b, c = solve(signs)
+    gram, cross, m, y_mean = stats
     prefixes = []
     if len(sizes):
         # frame-major order of [x, s x]: frame i's F features of x, then its F of s x, so that the
@@ -446,9 +459,7 @@ class PoseRegression:
                 max_iter=int(self.max_side_iter),
             )
             self.coef_[j, d], self.side_coef_[j, d], self.intercept_[j, d] = a, b, c
-            for lag, (av, bv, cv) in enumerate(prefixes):
-                self.lookahead_coef_[j, lag, d] = 0.0
-                self.lookahead_side_coef_[j, lag, d] = 0.0
+            for lag, (av, bv, cv) in enumerate(prefixes):  # the same columns as the pooled fit's cut maps
                 self.lookahead_coef_[j, lag, d, : av.size] = av
                 self.lookahead_side_coef_[j, lag, d, : bv.size] = bv
                 self.lookahead_intercept_[j, lag, d] = cv
@@ -510,6 +521,13 @@ class PoseRegression:
         p = (1.0 + c[:, 0]) / (2.0 + c.sum(axis=1))
         p[0] = 1.0
         return p
+
+    def draw_sides(self, emotion, rng, size: int | None = None) -> np.ndarray:
+        """Sides (pitch, yaw, roll of +-1; pitch +1) drawn with :meth:`side_probability`: shape (3,) or (size, 3)."""
+        p = self.side_probability(emotion)
+        sides = np.where(as_generator(rng).random(3 if size is None else (size, 3)) < p, 1.0, -1.0)
+        sides[..., 0] = 1.0
+        return sides
 
     def predict(self, prosody, emotion, *, side=None) -> np.ndarray:
         """``E[y_t | x_t, k]`` for every frame and cluster.

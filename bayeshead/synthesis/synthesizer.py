@@ -677,9 +677,7 @@ class HeadMotionSynthesizer:
         reg = getattr(self, "pose_regression_", None)
         if reg is None or not reg.lateral_side:
             return None
-        side = np.where(as_generator(rng).random(3) < reg.side_probability(e), 1.0, -1.0)
-        side[0] = 1.0
-        return side
+        return reg.draw_sides(e, rng)
 
     def synthesize(
         self, prosody, emotion, *, speaker=None, alpha=None, n_frames=None, rng=None, engine: str = "auto", side=None
