@@ -18,7 +18,7 @@ from scipy.signal import lfilter
 from bayeshead._errors import InputError
 from bayeshead.data.corpus import PROSODY_FEATURES, PROSODY_RATE, Corpus, Utterance
 from bayeshead.features.audio import Audio, load_audio
-from bayeshead.features.derivatives import n_prosody_frames
+from bayeshead.features.derivatives import n_prosody_frames, prosody_features
 from bayeshead.features.normalize import (
     ProsodyStats,
     denormalize,
@@ -187,6 +187,18 @@ def test_derivatives_are_consistent_with_columns():
     np.testing.assert_allclose(f[:, 5], np.gradient(np.gradient(f[:, 1], 1 / PROSODY_RATE), 1 / PROSODY_RATE))
     with pytest.raises(ValueError):
         f[0, 0] = 1.0  # frozen
+
+
+@pytest.mark.parametrize("n", [2, 3, 4, 9, 500])
+def test_derivatives_are_numpy_gradient_bit_for_bit(n):
+    # prosody_features differentiates without numpy.gradient (the live stream calls it every frame);
+    # the arithmetic is numpy's, so the bits are too
+    rng = np.random.default_rng(n)
+    f0, energy = rng.normal(180.0, 40.0, n), rng.normal(60.0, 8.0, n)
+    dt = 1.0 / PROSODY_RATE
+    d0, de = np.gradient(f0, dt), np.gradient(energy, dt)
+    ref = np.column_stack([f0, energy, d0, de, np.gradient(d0, dt), np.gradient(de, dt)])
+    assert np.array_equal(prosody_features(f0, energy), ref)
 
 
 # ----------------------------------------------------------------------------

@@ -34,9 +34,27 @@ def prosody_features(f0, energy, *, rate: float = PROSODY_RATE) -> np.ndarray:
         zeros = np.zeros_like(f0)
         return np.column_stack([f0, energy, zeros, zeros, zeros, zeros])
     dt = 1.0 / float(rate)
-    df0 = np.gradient(f0, dt)
-    de = np.gradient(energy, dt)
-    return np.column_stack([f0, energy, df0, de, np.gradient(df0, dt), np.gradient(de, dt)])
+    contours = np.column_stack([f0, energy])
+    first = _gradient(contours, dt)
+    out = np.empty((f0.size, 6))
+    out[:, :2] = contours
+    out[:, 2:4] = first
+    out[:, 4:] = _gradient(first, dt)
+    return out
+
+
+def _gradient(f: np.ndarray, dx: float) -> np.ndarray:
+    """``numpy.gradient(f, dx, axis=0)`` (uniform spacing, first-order edges; at least two rows).
+
+    The same arithmetic, so the same bits, without numpy.gradient's general
+    argument handling: the live stream calls this for a few frames at a time,
+    where that handling cost more than the differences.
+    """
+    out = np.empty_like(f)
+    out[1:-1] = (f[2:] - f[:-2]) / (2.0 * dx)
+    out[0] = (f[1] - f[0]) / dx
+    out[-1] = (f[-1] - f[-2]) / dx
+    return out
 
 
 def n_prosody_frames(n_motion_frames: int) -> int:

@@ -72,7 +72,8 @@ class FixedLagDecoder:
             # b_k carries the full map's intercept a: swap in the visible-window map's
             self.ci = reg.cluster_intercept_[j] + (intercept - reg.intercept_[j])
             self.cols = reg.cluster_columns()  # the corrections D_k are zero outside these columns
-            self.cc = np.ascontiguousarray(reg.cluster_coef_[j][..., self.cols])
+            cc = reg.cluster_coef_[j][..., self.cols]  # (K, 3, len(cols))
+            self.cc = np.ascontiguousarray(cc.reshape(-1, cc.shape[-1]))  # one matrix-vector product a frame
         self.start = self.next_out = self.n_in = int(start)
         self.em: list[np.ndarray] = []  # emissions of frames next_out .. n_in - 1
         self.alpha: list[np.ndarray] = []  # normalised filtered log messages, same frames
@@ -171,7 +172,7 @@ class FixedLagDecoder:
         cluster = state // self.S
         if self.regression:
             x = z_window(t, hi).ravel()
-            per = (x @ self.coef.T)[None, :] + self.ci + np.einsum("d,kqd->kq", x[self.cols], self.cc)
+            per = (x @ self.coef.T)[None, :] + self.ci + (self.cc @ x[self.cols]).reshape(self.ci.shape)
             pose = gamma @ per if self.mode == "map" else per[cluster]
         else:
             pose = self.model.means_[cluster]

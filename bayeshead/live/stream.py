@@ -185,6 +185,7 @@ class HeadMotionStream:
         # the pose regression's frames carry the local-prominence features of the model (none for the paper's method)
         self.prominence = RunningProminence(model._method_prominence())
         self._warned_clip = False
+        self._center_priors: dict[str, np.ndarray] = {}
         self.record = None  # a list to collect (raw features) for diagnostics
         self.reset()
 
@@ -383,8 +384,10 @@ class HeadMotionStream:
         return Poses(frames / MOTION_RATE, out, clusters)
 
     def _center_prior(self) -> np.ndarray:
-        keep = self.model.support(self.emotion)
-        return self.model.means_[keep].mean(axis=0)
+        e = self.emotion
+        if e not in self._center_priors:  # the mean of the emotion's cluster means, once per emotion
+            self._center_priors[e] = self.model.means_[self.model.support(e)].mean(axis=0)
+        return self._center_priors[e]
 
     def _user_gain(self, f: int) -> np.ndarray:
         g = self.gain_schedule[0][2]
