@@ -429,3 +429,35 @@ def test_squad_engines_agree_and_bad_engine(rng):
     np.testing.assert_allclose(squad(keys, kf, 58), a, rtol=0, atol=1e-12)
     with pytest.raises(InputError, match="engine"):
         squad(keys, kf, 58, engine="gpu")
+
+
+@pytest.mark.parametrize("case", ["walk", "wrapped", "near_gimbal"])
+def test_squad_interval_euler_matches_the_numpy_functions(rng, case):
+    # the live stream's interval from Euler keys to Euler angles in plain floats: the same as
+    # euler_to_quat + sign_continuous + squad_interval + quat_to_euler on the branch of key i,
+    # and, for keys without 360-degree jumps, the whole-trajectory Euler curve
+    kf = np.array([0, 10, 20, 33, 40, 50, 61])
+    z = np.cumsum(rng.normal(0.0, 6.0, (kf.size, 3)), axis=0)
+    if case == "wrapped":
+        z[:, 0] += 175.0  # pitch across +-180
+        z[3:, 2] += 360.0  # the same roll on another branch
+    elif case == "near_gimbal":
+        z[:, 1] = 89.99 + rng.normal(0.0, 0.005, kf.size)
+    n_frames = int(kf[-1]) + 1
+    whole = squad_module._squad_euler(z, kf, n_frames, time_weighted=True, engine="numpy")
+    for i in range(kf.size - 1):
+        lo, hi = max(i - 1, 0), min(i + 2, kf.size - 1)
+        last = i == kf.size - 2
+        got = squad_module.squad_interval_euler(z[lo : hi + 1], np.diff(kf[lo : hi + 1]), i - lo, include_end=last)
+        q = sign_continuous(euler_to_quat(z[lo : hi + 1]), axis=0)
+        quats = squad_module.squad_interval(q, np.diff(kf[lo : hi + 1]), i - lo, include_end=last)
+        want = squad_module._euler_on_branch(quats, z[i : i + 1])
+        assert got.shape == want.shape == (kf[i + 1] - kf[i] + int(last), 3)
+        # near yaw 90 the roll and pitch split is ill-conditioned: compare the rotations there
+        if case == "near_gimbal":
+            np.testing.assert_allclose(euler_to_quat(got) * np.sign(np.sum(euler_to_quat(got) * euler_to_quat(want), axis=-1))[:, None],
+                                       euler_to_quat(want), atol=1e-9)
+        else:
+            assert np.max(np.abs(got - want)) < 1e-9
+        if case == "walk":
+            assert np.max(np.abs(got - whole[kf[i] : kf[i + 1] + int(last)])) < 1e-9

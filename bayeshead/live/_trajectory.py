@@ -8,10 +8,11 @@ in frame order from the stream's generator (so a stream and
 key-points. The interval ``[k_i, k_{i+1})`` needs ``q_{i-1} .. q_{i+2}``
 (the control points ``a_i, b_i``), so it is output once key ``i + 2`` is
 known: up to ``2 key_step`` frames of lookahead. Each interval is
-computed by :func:`~bayeshead.synthesis.squad.squad_interval` from the four
-keys around it: the formula of the whole-sentence call in plain floats
-(equal to it to rounding; tested), because a numpy call on four keys costs
-about 1-3 ms of overhead, most of a block's budget. At the end of the utterance the
+computed by :func:`~bayeshead.synthesis.squad.squad_interval_euler` from the
+four keys around it: the Euler-to-quaternion conversion, the formula of the
+whole-sentence call and the conversion back in plain floats (equal to them
+to rounding; tested), because numpy calls on four keys cost more than the
+arithmetic. At the end of the utterance the
 last frame is a key-point, as :func:`~bayeshead.synthesis.squad.key_frames`
 makes it.
 """
@@ -19,8 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bayeshead.geometry.rotations import euler_to_quat, sign_continuous
-from bayeshead.synthesis.squad import _euler_on_branch, _squad_euler, squad_interval
+from bayeshead.synthesis.squad import _squad_euler, squad_interval_euler
 from bayeshead.synthesis.trajectory import _check_covariances, _color
 
 
@@ -109,10 +109,8 @@ class LiveTrajectory:
         lo = max(i - 1, 0)
         hi = min(i + 2, len(self.keys) - 1)
         kf = [self.keys[j][0] for j in range(lo, hi + 1)]
-        z = np.stack([self.keys[j][1] for j in range(lo, hi + 1)])
-        q = sign_continuous(euler_to_quat(z), axis=0)
-        quats = squad_interval(q, np.diff(kf), i - lo, time_weighted=True, include_end=last)
-        x = _euler_on_branch(quats, z[i - lo : i - lo + 1])
+        z = [self.keys[j][1] for j in range(lo, hi + 1)]
+        x = squad_interval_euler(z, [b - a for a, b in zip(kf, kf[1:])], i - lo, time_weighted=True, include_end=last)
         f0 = self.keys[i][0]
         return np.arange(f0, f0 + x.shape[0]), x
 

@@ -49,7 +49,7 @@ import numbers
 import numpy as np
 
 from bayeshead._errors import InputError
-from bayeshead.geometry.rotations import euler_to_quat, quat_to_euler, sign_continuous, unwrap_degrees
+from bayeshead.geometry.rotations import _GIMBAL_EPS, euler_to_quat, quat_to_euler, sign_continuous, unwrap_degrees
 from bayeshead.models._composite_kernels import use_numba
 from bayeshead.synthesis.quaternion import _axis_angle, _conj, _exp_pure, _mul, _pure
 
@@ -406,7 +406,11 @@ def squad_interval(keys, lengths, i: int, *, time_weighted: bool = True, include
         keys to rounding (tested).
     """
     q = [tuple(float(c) for c in k) for k in np.asarray(keys, dtype=float)]
-    hs = [int(v) for v in lengths]
+    return np.array(_squad_interval_f(q, [int(v) for v in lengths], i, time_weighted, include_end), dtype=float).reshape(-1, 4)
+
+
+def _squad_interval_f(q: list, hs: list, i: int, time_weighted: bool, include_end: bool) -> list:
+    """:func:`squad_interval` on tuples: the interval's quaternions as a list of 4-tuples."""
     m = len(hs)
     h = hs[i]
     theta, lhat = _axis_angle_f(rel := _inv_mul_f(q[i], q[i + 1]))
@@ -423,7 +427,7 @@ def squad_interval(keys, lengths, i: int, *, time_weighted: bool = True, include
     phi, mhat = _axis_angle_f(_inv_mul_f(c, _mul_f(rel, _exp_pure_f(y))))  # a_i^-1 b_i
     alpha1, alpha2 = theta / h, phi / h
     qi = q[i]
-    out = np.empty((h + 1 if include_end else h, 4))
+    out = []
     for j in range(h):
         c1, s1, c2, s2 = math.cos(j * alpha1), math.sin(j * alpha1), math.cos(j * alpha2), math.sin(j * alpha2)
         u = j / h
@@ -433,10 +437,79 @@ def squad_interval(keys, lengths, i: int, *, time_weighted: bool = True, include
         nr = math.sqrt(r[1] * r[1] + r[2] * r[2] + r[3] * r[3])
         beta = 2.0 * u * (1.0 - u) * math.atan2(nr, r[0])
         f = math.sin(beta) / nr if nr > 0 else 0.0
-        out[j] = _mul_f(a, (math.cos(beta), f * r[1], f * r[2], f * r[3]))
+        out.append(_mul_f(a, (math.cos(beta), f * r[1], f * r[2], f * r[3])))
     if include_end:
-        out[h] = q[i + 1]
+        out.append(q[i + 1])
     return out
+
+
+def squad_interval_euler(angles, lengths, i: int, *, time_weighted: bool = True, include_end: bool = False) -> np.ndarray:
+    """:func:`squad_interval` from Euler keys to Euler angles, all in plain floats.
+
+    What the live stream does with each interval: the keys' quaternions
+    (:func:`~bayeshead.geometry.rotations.euler_to_quat`, made
+    sign-continuous), SQUAD on the interval, and the frames' Euler angles
+    (:func:`~bayeshead.geometry.rotations.quat_to_euler`) unwrapped on the
+    360-degree branch of key ``i``, as :func:`squad` does for a whole
+    trajectory. The numpy functions cost tens of microseconds each on four
+    keys; this costs a few per frame. Equal to them to rounding (tested).
+
+    Parameters
+    ----------
+    angles : array_like, shape (n, 3)
+        Key poses (pitch, yaw, roll) in degrees, ``2 <= n``, as ``keys`` of
+        :func:`squad_interval`.
+    lengths, i, time_weighted, include_end
+        As in :func:`squad_interval`.
+
+    Returns
+    -------
+    ndarray, shape (lengths[i] (+ 1), 3)
+        Degrees.
+    """
+    z = [tuple(float(c) for c in k) for k in np.asarray(angles, dtype=float)]
+    q = []
+    for k in z:
+        e = _euler_to_quat_f(k)
+        if q and sum(a * b for a, b in zip(e, q[-1])) < 0:
+            e = (-e[0], -e[1], -e[2], -e[3])
+        q.append(e)
+    out = [_quat_to_euler_f(r) for r in _squad_interval_f(q, [int(v) for v in lengths], i, time_weighted, include_end)]
+    first = z[i]
+    shift = [0.0, 0.0, 0.0]  # the unwrap, then the branch of key i
+    prev = out[0]
+    rows = []
+    for j, r in enumerate(out):
+        if j:
+            shift = [shift[d] - round((r[d] - prev[d]) / 360.0) * 360.0 for d in range(3)]
+            prev = r
+        rows.append([r[d] + shift[d] for d in range(3)])
+    branch = [360.0 * round((first[d] - rows[0][d]) / 360.0) for d in range(3)]
+    return np.array(rows, dtype=float) + np.array(branch)
+
+
+def _euler_to_quat_f(a) -> tuple:
+    """:func:`~bayeshead.geometry.rotations.euler_to_quat` of one pose, in floats."""
+    ca, cb, cc = (math.cos(math.radians(v) * 0.5) for v in a)
+    sa, sb, sc = (math.sin(math.radians(v) * 0.5) for v in a)
+    return (ca * cb * cc - sa * sb * sc, sa * cb * cc + ca * sb * sc, ca * sb * cc - sa * cb * sc, ca * cb * sc + sa * sb * cc)
+
+
+def _quat_to_euler_f(q) -> tuple:
+    """:func:`~bayeshead.geometry.rotations.quat_to_euler` of one quaternion, in floats (degrees)."""
+    w, x, y, z = q
+    k = 2.0 / (w * w + x * x + y * y + z * z)
+    r00, r01, r02 = 1.0 - k * (y * y + z * z), k * (x * y - w * z), k * (x * z + w * y)
+    r10, r11 = k * (x * y + w * z), 1.0 - k * (x * x + z * z)
+    r12, r22 = k * (y * z - w * x), 1.0 - k * (x * x + y * y)
+    cos_yaw = math.hypot(r00, r01)
+    yaw = math.atan2(r02, cos_yaw)
+    if cos_yaw < _GIMBAL_EPS:  # yaw = +-90: all in pitch, as quat_to_euler
+        pitch, roll = math.copysign(1.0, r02) * math.atan2(r10, r11) if r02 != 0 else 0.0, 0.0
+    else:
+        pitch, roll = math.atan2(-r12, r22), math.atan2(-r01, r00)
+    return (math.degrees(pitch), math.degrees(yaw), math.degrees(roll))
+
 
 _KERNEL: list = []
 
