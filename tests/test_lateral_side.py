@@ -244,3 +244,45 @@ def test_lateral_models_save_and_load_bit_identical(side_model, demo_split, tmp_
 
 def test_the_default_model_has_no_side(demo_model):
     assert not demo_model.pose_regression_.lateral_side and demo_model.draw_side("neutral", rng=0) is None
+
+
+def test_the_live_stream_draws_the_side_as_synthesize_does(side_model, demo_split):
+    """Same seed, same side (drawn before any noise); side= fixes it; a new utterance draws again."""
+    from bayeshead.live import HeadMotionStream
+
+    for seed in range(4):
+        s = HeadMotionStream(side_model, "anger", rng=seed)
+        assert np.array_equal(s.side, side_model.draw_side("anger", np.random.default_rng(seed)))
+    s = HeadMotionStream(side_model, "anger", rng=0, side=(-1, 1))
+    assert s.side.tolist() == [1.0, -1.0, 1.0]
+    s.reset()
+    assert s.side.tolist() == [1.0, -1.0, 1.0]
+    draws = []
+    s = HeadMotionStream(side_model, "anger", rng=1)
+    for _ in range(40):
+        draws.append(s.side.copy())
+        s.reset()
+    assert len({tuple(d) for d in draws}) > 1  # each utterance draws its own
+    with pytest.raises(InputError, match="side"):
+        HeadMotionStream(side_model, "anger", side=(0, 1))
+
+
+def test_the_live_decoder_uses_the_side(side_model, demo_split):
+    """With a lag covering the utterance, the stream's base pose is the offline one of the same side."""
+    from bayeshead.live._decoder import FixedLagDecoder
+
+    u = next(x for x in demo_split[2] if x.emotion == "anger")
+    z = side_model.normalize_prosody(u.prosody, speaker=u.speaker)[:80]
+    em = side_model.hmms_.emission_log_likelihood(z, "anger")
+    zr = side_model._regression_input(z)
+    w = side_model.pose_regression_.half_width
+    for side in ((1, 1), (-1, 1), (1, -1)):
+        sd = np.array([1.0, *side])
+        dec = FixedLagDecoder(side_model, "anger", z.shape[0], "map", np.random.default_rng(0), 0, side=sd)
+        for row in em:
+            dec.feed(row)
+        poses = []
+        while dec.ready(True):
+            poses.append(dec.step(lambda t, hi: zr[np.clip(np.arange(t - w, t + w + 1), 0, hi)])[0])
+        base = side_model._base(z, "anger", 2 * z.shape[0], side=sd)
+        np.testing.assert_allclose(np.array(poses), base.poses[::2], atol=1e-9)

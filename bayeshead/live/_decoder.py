@@ -53,9 +53,12 @@ class FixedLagDecoder:
         Absolute 60 Hz frame of the first frame fed.
     engine : {"numpy", "numba"}
         The recursions: dense numpy, or the offline numba kernels.
+    side : (3,) of +-1, optional
+        The utterance's lateral side (models fitted with ``lateral_side``);
+        None: +1.
     """
 
-    def __init__(self, model, emotion: str, lag: int, mode: str, rng, start: int, *, engine: str = "numpy"):
+    def __init__(self, model, emotion: str, lag: int, mode: str, rng, start: int, *, engine: str = "numpy", side=None):
         self.model, self.emotion, self.lag, self.mode, self.rng = model, emotion, int(lag), mode, rng
         self.comp = model.composite(emotion)
         self.args = self.comp._kernel_args()
@@ -68,7 +71,7 @@ class FixedLagDecoder:
             reg = model.pose_regression_
             j = reg._index(emotion)
             self.w = int(reg.half_width)
-            self.coef, intercept = reg.lookahead_map(emotion, self.lag)
+            self.coef, intercept = reg.lookahead_map(emotion, self.lag, side=side)
             # b_k carries the full map's intercept a: swap in the visible-window map's
             self.ci = reg.cluster_intercept_[j] + (intercept - reg.intercept_[j])
             self.cols = reg.cluster_columns()  # the corrections D_k are zero outside these columns

@@ -144,11 +144,17 @@ class HeadMotionStream:
         time, where compiled loops gain little; "numpy" never imports numba
         and LLVM, which keeps the process about 100 MB smaller. The two
         engines agree to rounding (~1e-14 deg), not bit for bit.
+    side : two (yaw, roll) or three +-1, optional
+        The utterance's lateral side, for a model fitted with
+        ``lateral_side``: None draws one per utterance (at the start and at
+        every :meth:`reset`) from ``rng`` before any noise, as
+        :meth:`HeadMotionSynthesizer.synthesize` does; the drawn side is
+        :attr:`side`. Models without a side ignore it (:attr:`side` None).
     """
 
     def __init__(self, model, emotion, *, sample_rate: int = 16000, lookahead: float | None = None, mode: str = "map",
                  alpha: float | None = None, calibration=None, gains=None, pitch_floor=None, pitch_ceiling=None,
-                 sex=None, rng=None, engine: str = "numpy"):
+                 sex=None, rng=None, engine: str = "numpy", side=None):
         model._check_fitted()
         if engine not in ("numpy", "numba"):
             raise InputError(f"engine: expected 'numpy' or 'numba', got {engine!r}")
@@ -179,6 +185,9 @@ class HeadMotionStream:
         self.rng = as_generator(rng)
         self.path_rng, self.theta_rng = self.rng.spawn(2)
         self._emotion = model._emotion(emotion)
+        reg = getattr(model, "pose_regression_", None)
+        self._lateral = reg is not None and bool(reg.lateral_side)
+        self._given_side = None if side is None or not self._lateral else reg._side(side)
         prior = start_stats(model, self._emotion)
         self.prosody = LiveProsody(self.sample_rate, floor, ceiling, prior, float(prior.mean[PROSODY_FEATURES.index("f0")]))
         self.trajectory_step = self.step
@@ -211,6 +220,10 @@ class HeadMotionStream:
         self.flushed = False
         w = int(getattr(getattr(self.model, "pose_regression_", None), "half_width", 0) or 0)
         self.prominence.reset()
+        if not self._lateral:
+            self.side = None
+        else:  # the utterance's side, drawn before any noise (as synthesize draws it)
+            self.side = self._given_side if self._given_side is not None else self.model.draw_side(self._emotion, self.rng)
         self.z = _History(self.prominence.n_features, w + self.lag + 64)
         self.branches = [self._branch(self._emotion, 0, 0)]
         self.traj = LiveTrajectory(self.model.covariances_, self.step, self.rng, engine=self.engine)
@@ -224,7 +237,7 @@ class HeadMotionStream:
         alpha, gains = self._theta(emotion)
         return {"emotion": emotion, "start": start, "ramp": ramp, "alpha": alpha, "gains": gains,
                 "decoder": FixedLagDecoder(self.model, emotion, self.lag, self.mode, self.path_rng, start,
-                                           engine=self.engine)}
+                                           engine=self.engine, side=self.side)}
 
     def _theta(self, emotion: str):
         cal_alpha, cal_gains = None, np.ones(3)
