@@ -186,8 +186,8 @@ class HeadMotionStream:
         self.path_rng, self.theta_rng = self.rng.spawn(2)
         self._emotion = model._emotion(emotion)
         reg = getattr(model, "pose_regression_", None)
-        self._lateral = reg is not None and bool(reg.lateral_side)
-        self._given_side = None if side is None or not self._lateral else reg._side(side)
+        lateral = reg is not None and bool(reg.lateral_side)
+        self._given_side = reg._side(side) if side is not None and lateral else None
         prior = start_stats(model, self._emotion)
         self.prosody = LiveProsody(self.sample_rate, floor, ceiling, prior, float(prior.mean[PROSODY_FEATURES.index("f0")]))
         self.trajectory_step = self.step
@@ -220,10 +220,8 @@ class HeadMotionStream:
         self.flushed = False
         w = int(getattr(getattr(self.model, "pose_regression_", None), "half_width", 0) or 0)
         self.prominence.reset()
-        if not self._lateral:
-            self.side = None
-        else:  # the utterance's side, drawn before any noise (as synthesize draws it)
-            self.side = self._given_side if self._given_side is not None else self.model.draw_side(self._emotion, self.rng)
+        # the utterance's side, drawn before any noise as synthesize draws it (None for models without one)
+        self.side = self._given_side if self._given_side is not None else self.model.draw_side(self._emotion, self.rng)
         self.z = _History(self.prominence.n_features, w + self.lag + 64)
         self.branches = [self._branch(self._emotion, 0, 0)]
         self.traj = LiveTrajectory(self.model.covariances_, self.step, self.rng, engine=self.engine)
