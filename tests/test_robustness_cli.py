@@ -606,6 +606,8 @@ CASES: list[Case] = [
     C("fit/cluster_window_above_window", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--cluster-window", "16"], 2, r"--cluster-window: expected an integer in \[0, 15\], got 16"),
     C("fit/prominence_zero", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--prominence", "0.5,0"], 2, r"--prominence: expected a number > 0, got 0"),
     C("fit/prominence_empty_part", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--prominence", "0.5,"], 2, r"--prominence: expected comma-separated seconds > 0 \(e\.g\. 0\.25,0\.5,1\) or none, got '0\.5,'"),
+    C("fit/monotone_unknown_angle", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--monotone", "nod"], 2, r"--monotone: expected none, all or comma-separated angles from pitch, yaw, roll, got 'nod'"),
+    C("fit/monotone_yaw_with_lateral_side", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--monotone", "pitch,yaw", "--lateral-side"], 2, r"--monotone: pitch,yaw maps yaw or roll, which --lateral-side gives a per-sentence side"),
     C("fit/alpha_negative", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--alpha", "-0.5"], 2, r"--alpha: expected a number >= 0, got -0\.5"),
     C("fit/alpha_inf", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--alpha", "inf"], 2, r"--alpha: expected a finite number"),
     C("fit/states_0", lambda fx, d: ["fit", fx.corpus, "-o", d / "m", "--states", "0"], 2, r"--states: expected an integer in \[1, 16\]"),

@@ -140,6 +140,9 @@ def test_model_from_another_version_is_refused(fitted, tmp_path):
     ("cluster_window", 16, r"settings.cluster_window: expected None .* or an integer in \[0, window = 15\], got 16"),
     ("prominence", [], "do not describe the pose regression arrays"),
     ("prominence", [0.5, -1.0], "settings.prominence: expected time constants > 0"),
+    ("monotone", [], "settings.monotone is empty, but the arrays hold a monotone map"),
+    ("monotone", ["yaw"], "do not describe the monotone map's arrays"),
+    ("monotone", ["nod"], "settings.monotone: expected 'none', 'all' or distinct angle names"),
 ])
 def test_hand_edited_settings_are_refused_on_load(fitted, key, value, match):
     meta, arrays = fitted.to_arrays()
@@ -285,9 +288,9 @@ def test_insertion_gives_the_recordings_segment_rate_on_the_training_sentences(f
 
 
 def test_the_base_pose_is_the_posterior_weighted_regression(fitted, corpus):
-    """method="regression": Y (60 Hz) = sum_k gamma_tk E[y | x_t, k], x_t the window of the prosody and its
-    prominence features, held over each pair of 120 Hz frames; alpha = 0 gives the SQUAD of Y's key frames;
-    the noise is coloured by the Viterbi path."""
+    """method="regression": Y (60 Hz) = g(sum_k gamma_tk E[y | x_t, k]), x_t the window of the prosody and its
+    prominence features and g the monotone map of the pitch (yaw and roll unmapped), held over each pair of
+    120 Hz frames; alpha = 0 gives the SQUAD of Y's key frames; the noise is coloured by the Viterbi path."""
     from bayeshead.features.prominence import DEFAULT_TIME_CONSTANTS, with_prominence
     from bayeshead.synthesis.squad import _squad_euler
 
@@ -298,6 +301,9 @@ def test_the_base_pose_is_the_posterior_weighted_regression(fitted, corpus):
     gamma = comp.forward_backward(fitted.hmms_.emission_log_likelihood(z, u.emotion)).cluster_posteriors
     per = fitted.pose_regression_.predict(with_prominence(z, DEFAULT_TIME_CONSTANTS), u.emotion)
     y60 = np.sum(gamma[:, :, None] * per, axis=1)
+    (d, kx, ky), = fitted.pose_map_.knots(u.emotion)
+    assert d == 0 and not np.allclose(np.interp(y60[:, 0], kx, ky), y60[:, 0], atol=0.05)  # the map is not the identity
+    y60[:, 0] = np.interp(y60[:, 0], kx, ky)
     np.testing.assert_allclose(syn.trajectory.mean_path[::2], y60, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(syn.trajectory.mean_path[1::2], syn.trajectory.mean_path[::2])
     kf = syn.trajectory.key_frames

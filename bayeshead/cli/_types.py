@@ -67,6 +67,21 @@ def shrink(text: str) -> float | tuple[float, float, float]:
     return values[0] if len(values) == 1 else values
 
 
+def monotone(text: str) -> str:
+    """--monotone: none, all, or comma-separated angle names (pitch, yaw, roll)."""
+    from bayeshead._errors import InputError
+    from bayeshead.models.pose_map import monotone_angles
+
+    try:
+        monotone_angles(text)
+    except InputError:
+        raise argparse.ArgumentTypeError(f"expected none, all or comma-separated angles from pitch, yaw, roll, got {text!r}") from None
+    return text.strip().lower()
+
+
+monotone.__name__ = "none, all or angle names"
+
+
 def seed(text: str) -> int:
     value = _number(text, int)
     if value < 0:

@@ -186,6 +186,8 @@ def cmd_fit(args) -> int:
 
     from bayeshead._errors import InputError
 
+    if args.lateral_side and args.monotone not in (None, "none", "pitch"):
+        args.parser.error(f"--monotone: {args.monotone} maps yaw or roll, which --lateral-side gives a per-sentence side; expected none or pitch with it")
     _check_new_dir(args.output, args.force)
     corpus = load_corpus(args.corpus)
     if args.test_fraction > 0 and len(corpus.sentences) < 2:
@@ -210,6 +212,7 @@ def cmd_fit(args) -> int:
         cluster_window=args.cluster_window,
         prominence=args.prominence,
         lateral_side=args.lateral_side,
+        monotone=args.monotone,
         rng=args.seed,
     )
     options = {"n_clusters": "--clusters", "n_states": "--states", "n_mixtures": "--mixtures", "alpha": "--alpha"}
@@ -616,13 +619,19 @@ def register(sub) -> None:
         "motion), fitted by hard EM and drawn per take (default: off; see docs/method/model.md)",
     )
     p.add_argument(
+        "--monotone", type=T.monotone, default=None, metavar="ANGLES",
+        help="regression method: angles of the base pose mapped onto the recorded ones by a monotone map per "
+        "emotion (isotonic regression on the training sentences): none, all, or names such as pitch or "
+        "pitch,yaw (default pitch; yaw and roll not with --lateral-side)",
+    )
+    p.add_argument(
         "--test-fraction", type=T.unit_interval_open_right, default=0.25, metavar="F",
         help="fraction of sentences held out for evaluate (default 0.25; 0 trains on everything)",
     )
     p.add_argument("--seed", type=T.seed, default=0, help="seed of the train/test split (default 0)")
     p.add_argument("--n-jobs", type=T.n_jobs, default=None, metavar="N", help="parallel workers for the HMMs (-1: all cores; the model does not depend on it)")
     p.add_argument("--force", action="store_true", help="replace an existing model folder")
-    p.set_defaults(func=cmd_fit)
+    p.set_defaults(func=cmd_fit, parser=p)
 
     p = sub.add_parser("synth", help="synthesize head motion for a WAV or a corpus utterance")
     p.add_argument("model", type=Path, help="model folder from 'bayeshead fit'")

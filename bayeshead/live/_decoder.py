@@ -77,6 +77,8 @@ class FixedLagDecoder:
             self.cols = reg.cluster_columns()  # the corrections D_k are zero outside these columns
             cc = reg.cluster_coef_[j][..., self.cols]  # (K, 3, len(cols))
             self.cc = np.ascontiguousarray(cc.reshape(-1, cc.shape[-1]))  # one matrix-vector product a frame
+            pose_map = getattr(model, "pose_map_", None)
+            self.knots = [] if pose_map is None else pose_map.knots(emotion)  # the offline monotone map, frame by frame
         self.start = self.next_out = self.n_in = int(start)
         self.em: list[np.ndarray] = []  # emissions of frames next_out .. n_in - 1
         self.alpha: list[np.ndarray] = []  # normalised filtered log messages, same frames
@@ -176,7 +178,9 @@ class FixedLagDecoder:
         if self.regression:
             x = z_window(t, hi).ravel()
             per = (x @ self.coef.T)[None, :] + self.ci + (self.cc @ x[self.cols]).reshape(self.ci.shape)
-            pose = gamma @ per if self.mode == "map" else per[cluster]
+            pose = gamma @ per if self.mode == "map" else per[cluster].copy()
+            for d, kx, ky in self.knots:
+                pose[d] = np.interp(pose[d], kx, ky)
         else:
             pose = self.model.means_[cluster]
         # drop frame t, keeping its messages as the carry for a decoder emptied to zero frames

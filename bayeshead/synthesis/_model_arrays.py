@@ -15,6 +15,7 @@ from bayeshead.data.emotions import normalize_emotion
 from bayeshead.features.normalize import ProsodyStats
 from bayeshead.models.bigram import BigramModel
 from bayeshead.models.cluster_hmm import ClusterHMMSet
+from bayeshead.models.pose_map import MonotonePoseMap
 from bayeshead.models.pose_regression import PoseRegression, shrink_factors
 from bayeshead.synthesis._options import METHODS
 
@@ -41,6 +42,8 @@ def model_to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
         arrays[name] = np.array([rates.get(e, np.nan) for e in self.emotions_], dtype=np.float64)
     if self.method == "regression":
         arrays.update({f"pose_{k}": v for k, v in self.pose_regression_.to_arrays().items()})
+    if getattr(self, "pose_map_", None) is not None:
+        arrays.update({f"posemap_{k}": v for k, v in self.pose_map_.to_arrays().items()})
     meta = {
         "model": "HeadMotionSynthesizer",
         "settings": self._settings(),
@@ -76,6 +79,7 @@ def model_from_arrays(cls, meta: dict, arrays: dict):
     settings.setdefault("cluster_window", settings.get("window", 15))
     settings.setdefault("prominence", [])
     settings.setdefault("lateral_side", False)  # ... and before this one: no lateral side
+    settings.setdefault("monotone", [])  # ... and before this one: no monotone map
     try:
         self = cls(**settings)
         self.means_ = np.asarray(arrays["codebook_means"], dtype=np.float64)
@@ -147,5 +151,17 @@ def model_from_arrays(cls, meta: dict, arrays: dict):
                 f"emotions, n_clusters, features, lateral_side) {wanted} do not describe the pose regression arrays {found}"
             )
         self.pose_regression_ = reg
+    self.pose_map_ = None
+    angles = self._method_monotone()
+    if angles:
+        pose_map = MonotonePoseMap.from_arrays({k[8:]: v for k, v in arrays.items() if k.startswith("posemap_")})
+        if pose_map.angles != angles or pose_map.emotions_ != self.emotions_:
+            raise FileFormatError(
+                f"model.json: settings.monotone {list(settings['monotone'])} and the emotions {list(self.emotions_)} do not "
+                f"describe the monotone map's arrays (angles {list(pose_map.angles)}, emotions {list(pose_map.emotions_)})"
+            )
+        self.pose_map_ = pose_map
+    elif self.method == "regression" and any(k.startswith("posemap_") for k in arrays):
+        raise FileFormatError("model.json: settings.monotone is empty, but the arrays hold a monotone map")
     self._composites = {}
     return self

@@ -62,6 +62,7 @@ from bayeshead._parallel import check_n_jobs
 from bayeshead.models.cluster_hmm import ClusterHMMSet
 from bayeshead.models.composite import CompositeHMM, upsample_path
 from bayeshead.models.insertion import fit_insertion, segments_per_second
+from bayeshead.models.pose_map import ANGLE_NAMES, MonotonePoseMap, monotone_angles
 from bayeshead.models.pose_regression import PoseRegression, shrink_factors, upsample_poses
 from bayeshead.models.segments import group_label_sequences, group_segments, labels_to_prosody_rate, segment_labels
 from bayeshead.models.vq import LBGQuantizer
@@ -87,6 +88,11 @@ narrows the margin over the mismatched-prosody baseline (docs/method/model.md), 
 REGRESSION_CLUSTER_WINDOW = 0
 """Default ``cluster_window``: the pose regression's cluster corrections see the current prosody
 frame only, while the pooled map sees the whole window (docs/method/model.md has the measurements)."""
+
+REGRESSION_MONOTONE = "pitch"
+"""The default ``monotone`` of the regression method: the base pose's pitch goes through the
+isotonic map of the recorded pitch on the predicted one (:mod:`bayeshead.models.pose_map`);
+measured in docs/method/model.md."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -209,6 +215,14 @@ class HeadMotionSynthesizer:
         :class:`~bayeshead.models.pose_regression.PoseRegression`), drawn per
         synthesis (:meth:`draw_side`). None (default):
         :data:`REGRESSION_LATERAL_SIDE`, off.
+    monotone : str, sequence of str, or None
+        ``method="regression"``: the angles of the base pose that go through
+        a monotone map onto the recorded angle, fitted per emotion on the
+        training sentences by isotonic regression
+        (:class:`~bayeshead.models.pose_map.MonotonePoseMap`): ``"none"``,
+        ``"all"``, an angle name or a comma-separated list of them. Yaw and
+        roll cannot be mapped with ``lateral_side``. None (default):
+        :data:`REGRESSION_MONOTONE`, the pitch.
     pseudo_count : float
         Dirichlet pseudo-count of the bigram estimates.
     max_iter, tol : int, float
@@ -235,6 +249,8 @@ class HeadMotionSynthesizer:
         The key-point spacing used (frames at 120 Hz).
     pose_regression_ : PoseRegression
         ``method="regression"`` only.
+    pose_map_ : MonotonePoseMap or None
+        ``method="regression"`` with a ``monotone`` angle; None otherwise.
     speaker_stats_ : dict[str, ProsodyStats]
     emotion_stats_ : dict[str, ProsodyStats]
         Raw prosody statistics of each emotion's training utterances (all
@@ -265,6 +281,7 @@ class HeadMotionSynthesizer:
         cluster_window: int | None = None,
         prominence=None,
         lateral_side: bool | None = None,
+        monotone=None,
         pseudo_count: float = 0.5,
         max_iter: int = 100,
         tol: float = 1e-4,
@@ -288,6 +305,7 @@ class HeadMotionSynthesizer:
         self.cluster_window = cluster_window
         self.prominence = prominence
         self.lateral_side = lateral_side
+        self.monotone = monotone
         self.pseudo_count = pseudo_count
         self.max_iter = max_iter
         self.tol = tol
@@ -327,6 +345,13 @@ class HeadMotionSynthesizer:
             check_time_constants(self.prominence)
         if self.lateral_side is not None and not isinstance(self.lateral_side, (bool, np.bool_)):
             raise InputError(f"lateral_side: expected None (the method's default), True or False, got {self.lateral_side!r}")
+        if self.monotone is not None:
+            angles = monotone_angles(self.monotone)
+            if self._method_lateral_side() and any(d > 0 for d in angles):
+                raise InputError(
+                    f"monotone: {self.monotone!r} maps yaw or roll, which lateral_side gives a per-sentence side; "
+                    "expected 'none' or 'pitch' with lateral_side"
+                )
 
     def _method_insertion(self):
         """``insertion`` with None resolved: "auto" or a float."""
@@ -345,6 +370,12 @@ class HeadMotionSynthesizer:
         if self.method != "regression":
             return False
         return REGRESSION_LATERAL_SIDE if self.lateral_side is None else bool(self.lateral_side)
+
+    def _method_monotone(self) -> tuple[int, ...]:
+        """``monotone`` with None resolved: the mapped angles' indices (always ``()`` for the paper's method)."""
+        if self.method != "regression":
+            return ()
+        return monotone_angles(REGRESSION_MONOTONE if self.monotone is None else self.monotone)
 
     def _method_cluster_window(self) -> int:
         """``cluster_window`` with None resolved (never wider than ``window``)."""
@@ -443,6 +474,16 @@ class HeadMotionSynthesizer:
                 emos,
                 n_clusters=self.n_clusters,
             )
+        self.pose_map_ = None
+        angles = self._method_monotone()
+        if angles:
+            say(f"monotone map: {', '.join(ANGLE_NAMES[d] for d in angles)} per emotion, recorded on predicted (isotonic)")
+            predicted = []
+            for z, e in zip(prosody, emos):
+                gamma = self.composite(e).forward_backward(self.hmms_.emission_log_likelihood(z, e)).cluster_posteriors
+                predicted.append(self.pose_regression_.predict_weighted(self._regression_input(z), e, gamma))
+            recorded = [motion_at_prosody_rate(u.motion)[: seg.n_frames] for u, seg in zip(corpus, segs)]
+            self.pose_map_ = MonotonePoseMap(angles).fit(predicted, recorded, emos)
         return self
 
     def _fit_insertion(self, prosody, segs, emos, say) -> None:
@@ -618,7 +659,8 @@ class HeadMotionSynthesizer:
             poses = self.means_[path]
         else:
             gamma = comp.forward_backward(log_em, engine=engine).cluster_posteriors
-            poses = upsample_poses(self.pose_regression_.predict_weighted(self._regression_input(z), e, gamma, side=side), n_frames)
+            poses = self.pose_regression_.predict_weighted(self._regression_input(z), e, gamma, side=side)
+            poses = upsample_poses(self._map_poses(poses, e), n_frames)
         return BaseTrajectory(dec.clusters, path, poses, float(dec.log_prob))
 
     def cluster_poses(self, prosody, emotion, clusters_60, *, speaker=None) -> np.ndarray:
@@ -656,14 +698,19 @@ class HeadMotionSynthesizer:
         frames = np.arange(z.shape[0])
         if sides is None:
             per = self.pose_regression_.predict(x, e)  # (T', K, 3)
-            return per[frames, c]
+            return self._map_poses(per[frames, c], e)
         # one side (pitch, yaw, roll of +-1) per path: paths (n, T'), sides (n, 3)
         sides = np.asarray(sides, dtype=np.float64)
         out = np.empty((*c.shape, 3))
         for row in np.unique(sides, axis=0):
             sel = np.all(sides == row, axis=1)
             out[sel] = self.pose_regression_.predict(x, e, side=row)[frames, c[sel]]
-        return out
+        return self._map_poses(out, e)
+
+    def _map_poses(self, poses: np.ndarray, e: str) -> np.ndarray:
+        """The regression's poses (..., 3) through the monotone map of emotion ``e`` (unchanged without one)."""
+        pose_map = getattr(self, "pose_map_", None)
+        return poses if pose_map is None else pose_map.apply(poses, e)
 
     def draw_side(self, emotion, rng=None):
         """A sentence's lateral side (pitch, yaw, roll of +-1) from its posterior predictive; None without one.
@@ -770,6 +817,7 @@ class HeadMotionSynthesizer:
             "cluster_window": self._method_cluster_window(),
             "prominence": [float(t) for t in self._method_prominence()],
             "lateral_side": self._method_lateral_side(),
+            "monotone": [ANGLE_NAMES[d] for d in self._method_monotone()],
             "pseudo_count": float(self.pseudo_count),
             "max_iter": int(self.max_iter),
             "tol": float(self.tol),
