@@ -161,3 +161,16 @@ def test_yaw_or_roll_maps_are_refused_with_a_lateral_side():
     with pytest.raises(InputError, match="monotone: 'pitch,yaw' maps yaw or roll, which lateral_side"):
         HeadMotionSynthesizer(lateral_side=True, monotone="pitch,yaw")._check_options()
     HeadMotionSynthesizer(lateral_side=True, monotone="pitch")._check_options()
+
+
+def test_the_map_is_plotted_per_angle_and_emotion(demo_model, tmp_path):
+    from bayeshead.evaluation.plots import plot_pose_map
+
+    fig = plot_pose_map(demo_model, tmp_path / "map.png")
+    assert (tmp_path / "map.png").stat().st_size > 0
+    (ax,) = fig.axes
+    assert [line.get_label() for line in ax.lines] == [*demo_model.emotions_, "identity"]
+    kx, ky = demo_model.pose_map_.knots_["anger"][0]
+    np.testing.assert_array_equal(ax.lines[demo_model.emotions_.index("anger")].get_xydata(), np.column_stack([kx, ky]))
+    with pytest.raises(InputError, match="pose_map: expected a fitted MonotonePoseMap"):
+        plot_pose_map(HeadMotionSynthesizer(monotone="none"))

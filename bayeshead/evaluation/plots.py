@@ -137,6 +137,47 @@ def plot_takes(takes, path=None, *, original=None, level: float = 0.9, title=Non
     return fig
 
 
+def plot_pose_map(pose_map, path=None, *, dpi: int = 130):
+    """The monotone map of a model's base pose: recorded against predicted angle, per emotion.
+
+    Parameters
+    ----------
+    pose_map : MonotonePoseMap or HeadMotionSynthesizer
+        A map (:class:`~bayeshead.models.pose_map.MonotonePoseMap`) or a
+        fitted synthesizer that has one (``pose_map_``).
+    path : path-like, optional
+        Written atomically; format from the suffix.
+    dpi : int
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        One panel per mapped angle: each emotion's map between its outermost
+        knots (it is constant beyond them), and the identity, dashed.
+    """
+    from bayeshead._errors import InputError
+
+    m = getattr(pose_map, "pose_map_", pose_map)
+    if m is None or not hasattr(m, "knots_"):
+        raise InputError(f"pose_map: expected a fitted MonotonePoseMap or a synthesizer with one, got {type(pose_map).__name__} without a map")
+    fig = _figure((3.2 * len(m.angles), 3.2))
+    axes = np.atleast_1d(fig.subplots(1, len(m.angles)))
+    for ax, d in zip(axes, m.angles):
+        lo, hi = np.inf, -np.inf
+        for e in m.emotions_:
+            kx, ky = m.knots_[e][d]
+            ax.plot(kx, ky, color=_EMO_COLORS.get(e, "C0"), lw=1.4, label=e)
+            lo, hi = min(lo, kx[0], ky[0]), max(hi, kx[-1], ky[-1])
+        ax.plot([lo, hi], [lo, hi], color="k", lw=0.8, ls="--", label="identity")
+        ax.set_xlabel(f"predicted {ANGLE_NAMES[d]} (deg)")
+        ax.set_ylabel(f"mapped {ANGLE_NAMES[d]} (deg)")
+        ax.grid(alpha=0.25)
+    axes[0].legend(fontsize=7, frameon=False)
+    axes[0].set_title("monotone map of the base pose", fontsize=9)
+    _save(fig, path, dpi)
+    return fig
+
+
 _SYSTEM_COLORS = {
     "model": "#222222", "takes": "#7f7f7f", "mismatched_prosody": "#9ecae1", "random_walk": "#fdd0a2",
     "still": "#c7e9c0", "other_recording": "#dadaeb", "ridge": "#fc9272", "recorded": "#3182bd",

@@ -26,10 +26,9 @@ import numpy as np
 
 from bayeshead._errors import FileFormatError, InputError
 from bayeshead.data.emotions import EMOTIONS, normalize_emotion
+from bayeshead.geometry.rotations import ANGLE_NAMES
 
-__all__ = ["ANGLE_NAMES", "MonotonePoseMap", "monotone_angles"]
-
-ANGLE_NAMES = ("pitch", "yaw", "roll")
+__all__ = ["MonotonePoseMap", "monotone_angles"]
 
 
 def monotone_angles(value) -> tuple[int, ...]:

@@ -62,7 +62,8 @@ from bayeshead._parallel import check_n_jobs
 from bayeshead.models.cluster_hmm import ClusterHMMSet
 from bayeshead.models.composite import CompositeHMM, upsample_path
 from bayeshead.models.insertion import fit_insertion, segments_per_second
-from bayeshead.models.pose_map import ANGLE_NAMES, MonotonePoseMap, monotone_angles
+from bayeshead.geometry.rotations import ANGLE_NAMES
+from bayeshead.models.pose_map import MonotonePoseMap, monotone_angles
 from bayeshead.models.pose_regression import PoseRegression, shrink_factors, upsample_poses
 from bayeshead.models.segments import group_label_sequences, group_segments, labels_to_prosody_rate, segment_labels
 from bayeshead.models.vq import LBGQuantizer
@@ -885,6 +886,10 @@ def model_summary(model: HeadMotionSynthesizer) -> str:
         if e in model.segment_rate_ and e in model.decoded_segment_rate_:
             line += f"  segments/s decoded {model.decoded_segment_rate_[e]:.2f} vs recorded {model.segment_rate_[e]:.2f}"
         lines.append(line)
+    pose_map = getattr(model, "pose_map_", None)
+    if pose_map is not None:
+        knots = ", ".join(f"{e} {sum(kx.size for _, kx, _ in pose_map.knots(e))}" for e in pose_map.emotions_)
+        lines.append(f"  monotone map of {', '.join(ANGLE_NAMES[d] for d in pose_map.angles)}: knots {knots}")
     return "\n".join(lines)
 
 
