@@ -7,8 +7,9 @@ weak one hardly moves it, so the recordings hold postures where the linear
 prediction rises and falls with the size of each accent. Among all functions
 of the prediction ``p``, the conditional mean ``E[y | p]`` is the one closest
 to the recording in mean square, and it is also the one most correlated with
-it (any ``f(p)`` has ``corr(f(p), y) = corr(f(p), E[y | p])``). When the linear
-prediction ranks the frames correctly, that conditional mean is a
+it (``cov(f(p), y) = cov(f(p), E[y | p])`` for any ``f``, so by Cauchy-Schwarz
+the correlation is largest for ``f(p) = E[y | p]``). Where the recorded angle
+rises on average with the prediction, that conditional mean is a
 non-decreasing function of ``p``: the isotonic regression of ``y`` on ``p``,
 fitted here on the training sentences by scikit-learn's
 :class:`~sklearn.isotonic.IsotonicRegression` (the pool-adjacent-violators
