@@ -185,8 +185,9 @@ def cmd_fit(args) -> int:
     from bayeshead.synthesis.synthesizer import HeadMotionSynthesizer, model_summary
 
     from bayeshead._errors import InputError
+    from bayeshead.models.pose_map import monotone_angles
 
-    if args.lateral_side and args.monotone not in (None, "none", "pitch"):
+    if args.lateral_side and args.monotone is not None and any(d > 0 for d in monotone_angles(args.monotone)):
         args.parser.error(f"--monotone: {args.monotone} maps yaw or roll, which --lateral-side gives a per-sentence side; expected none or pitch with it")
     _check_new_dir(args.output, args.force)
     corpus = load_corpus(args.corpus)
