@@ -333,6 +333,26 @@ def test_same_seed_same_corpus_different_seed_different():
     assert all(not np.array_equal(x.motion, y.motion) for x, y in zip(a, c))
 
 
+def test_head_rng_draws_another_head_motion_for_the_same_speech():
+    """render(head_rng=): the speech is drawn from rng alone and is identical; the head motion is
+    another draw (reproducible from head_rng); without head_rng the render is the plain one."""
+    from bayeshead.synthetic import draw_skeleton, render
+
+    sk = draw_skeleton("s001", rng=3)
+    plain = render(sk, "anger", rng=7)
+    again = render(sk, "anger", rng=7, head_rng=None)
+    a = render(sk, "anger", rng=7, head_rng=1)
+    b = render(sk, "anger", rng=7, head_rng=1)
+    c = render(sk, "anger", rng=7, head_rng=2)
+    np.testing.assert_array_equal(again.motion, plain.motion)
+    for r in (a, c):
+        for field in ("f0_hz", "voiced", "f0_interpolated", "energy_db", "syllables_s", "nuclei_s", "phrases_s"):
+            np.testing.assert_array_equal(getattr(r, field), getattr(plain, field))
+        assert r.motion.shape == plain.motion.shape
+    np.testing.assert_array_equal(a.motion, b.motion)
+    assert not np.array_equal(a.motion, plain.motion) and not np.array_equal(a.motion, c.motion)
+
+
 def test_generator_advances_a_passed_generator(rng):
     a = generate_corpus(n_sentences=1, rng=rng)
     b = generate_corpus(n_sentences=1, rng=rng)

@@ -160,6 +160,7 @@ def render(
     parameters: EmotionParameters | None = None,
     utterance_id: str | None = None,
     rng=None,
+    head_rng=None,
 ) -> Rendition:
     """Render a sentence skeleton in one emotion.
 
@@ -176,11 +177,20 @@ def render(
     utterance_id : str, optional
         Default ``{sentence}_{emotion}``.
     rng : Generator, int or None
+    head_rng : Generator, int or None, optional
+        If given, the head motion's own randomness (per-nod sizes, gestures,
+        drift, activity factors, posture, measurement noise) is drawn from
+        it instead of ``rng``. The speech (timing, F0, energy) is still drawn
+        from ``rng`` and comes out the same, so renders of one ``rng`` with
+        different ``head_rng`` are independent draws of the head motion given
+        the same speech: the process's conditional distribution of motion
+        given prosody. Default: everything from ``rng``.
     """
     emotion = normalize_emotion(emotion, where="emotion")
     speaker = SpeakerStyle(speaker_id(0)) if speaker is None else speaker
     par = EMOTION_PARAMETERS[emotion] if parameters is None else parameters
     rng = as_generator(rng)
+    head = rng if head_rng is None else as_generator(head_rng)
 
     syl, nuc, phrase_t = _timing(skeleton, par.tempo * speaker.tempo_factor, rng)
     end_s = syl[-1, 1] + _TRAIL_SILENCE_S * rng.uniform(0.8, 1.2)
@@ -200,7 +210,7 @@ def render(
     f0 = f0 * np.exp(_JITTER_LN * _band_noise(t.size, rng))
     energy = energy + _SHIMMER_DB * speech_mask * _band_noise(t.size, rng)
     motion = _head_motion(
-        t, skeleton, par, speaker, spoken, skeleton.accent_direction[acc], t1, t2, phrase_t, loudness, rng
+        t, skeleton, par, speaker, spoken, skeleton.accent_direction[acc], t1, t2, phrase_t, loudness, head
     )
 
     even = slice(None, None, 2)
