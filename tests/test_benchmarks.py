@@ -160,3 +160,90 @@ def test_bench_live_quality_and_cost_on_a_few_blocks(demo_model, tmp_path, monke
     assert c["blocks"] == (2 * 16000 - 1600 + 159) // 160
     assert 0.0 < c["measured_max_lag_s"] <= c["delay_s"] + 1e-9
     assert c["median_ms"] <= c["p99_ms"] <= c["max_ms"]
+
+
+def _import_bench(name):
+    sys.path.insert(0, str(BENCH))
+    try:
+        return __import__(name)
+    finally:
+        sys.path.remove(str(BENCH))
+
+
+def _passing_emotion():
+    """An evaluate --json emotion entry that meets every criterion of benchmarks/oracle.py."""
+    est = lambda mean, se=0.01: {"mean": mean, "se": se, "n": 10}  # noqa: E731
+    return {
+        "metrics": {
+            "segments_per_second": {"model": est(10.0), "recorded": est(10.0)},
+            "velocity_sd_ratio": {"model": est(1.0)},
+        },
+        "paired": {
+            "cca": {"mismatched_prosody": est(0.2), "random_walk": est(0.2), "other_recording": est(0.2),
+                    "ridge": est(0.0)},
+            "bas": {"random_walk": est(0.01), "still": est(0.01)},
+            "fd": {"random_walk": est(-1.0)},
+            "fd_velocity": {"random_walk": est(-1.0)},
+        },
+    }
+
+
+@pytest.mark.parametrize(
+    "criterion, path, value",
+    [
+        ("margin", ("paired", "cca", "mismatched_prosody", "mean"), 0.1 + 3 * 0.01 - 1e-9),
+        ("cca_above_walk", ("paired", "cca", "random_walk", "se"), 0.2 / 3 + 1e-9),
+        ("cca_above_other", ("paired", "cca", "other_recording", "mean"), 0.03),
+        ("cca_vs_ridge", ("paired", "cca", "ridge", "mean"), -0.03 - 1e-9),
+        ("bas", ("paired", "bas", "still", "mean"), 0.0),
+        ("fd", ("paired", "fd", "random_walk", "mean"), 0.0),
+        ("fd_velocity", ("paired", "fd_velocity", "random_walk", "mean"), 0.5),
+        ("segments_per_second", ("metrics", "segments_per_second", "model", "mean"), 11.5 + 1e-6),
+        ("velocity_sd", ("metrics", "velocity_sd_ratio", "model", "mean"), 0.85 - 1e-9),
+    ],
+)
+def test_oracle_criteria_each_fail_alone_past_its_threshold(criterion, path, value):
+    """benchmarks/oracle.py's criteria: all met by the passing entry; moving one number just past its
+    threshold fails that criterion and no other."""
+    oracle = _import_bench("oracle")
+    ok = _passing_emotion()
+    assert set(oracle.criteria(ok)) == set(oracle.CRITERIA) and all(oracle.criteria(ok).values())
+    bad = _passing_emotion()
+    node = bad
+    for k in path[:-1]:
+        node = node[k]
+    node[path[-1]] = value
+    met = oracle.criteria(bad)
+    assert [c for c, v in met.items() if not v] == [criterion]
+
+
+def test_oracle_stand_in_keeps_the_baselines_and_draws_the_process(demo_model, demo_split):
+    """benchmarks/oracle.py's stand-in for the model in evaluate: the baselines (the walk, the other
+    recording, the ridge) score exactly as in the model's own evaluation; the ceiling is deterministic
+    (its takes equal its output); process draws are fresh motion for the same speech (their prosody is
+    checked inside), differ between takes, and come out of evaluate's gain stage unchanged."""
+    from bayeshead.evaluation.evaluate import _with_gains, evaluate
+
+    oracle = _import_bench("oracle")
+    corpus, _, test = demo_split
+    kw = {"n_takes": 2, "n_bootstrap": 0}
+    own = evaluate(demo_model, corpus, **kw).protocol.emotions
+    ceil = oracle.ProcessSynthesizer(demo_model, test, oracle._process(2007, 40, "ceiling", 0))
+    draw = oracle.ProcessSynthesizer(demo_model, test, oracle._process(2007, 40, "draw", 0))
+    for stand_in, deterministic in ((ceil, True), (draw, False)):
+        res = evaluate(stand_in, corpus, **kw).protocol.emotions
+        for e, r in res.items():
+            for s in ("random_walk", "other_recording", "ridge"):
+                np.testing.assert_array_equal(r.per_sentence["cca"][s], own[e].per_sentence["cca"][s])
+            np.testing.assert_array_equal(r.per_sentence["bas"]["recorded"], own[e].per_sentence["bas"]["recorded"])
+            div = r.per_sentence["diversity"]["takes"]
+            assert np.all(div == 0.0) if deterministic else np.all(div > 0.0)
+            if deterministic:
+                np.testing.assert_allclose(r.per_sentence["cca"]["takes"], r.per_sentence["cca"]["model"], atol=1e-12)
+    u = test[0]
+    motion = oracle._process(2007, 40, "draw", 0)(u, np.random.default_rng(5))
+    assert motion.shape == u.motion.shape and not np.array_equal(motion, u.motion)
+    gains = np.array([1.3, 0.7, 2.0])
+    scaled = oracle.ProcessSynthesizer(demo_model, test, oracle._process(2007, 40, "draw", 0), {u.emotion: gains})
+    syn = scaled.synthesize(u.prosody, u.emotion, n_frames=u.motion.shape[0], rng=np.random.default_rng(5))
+    np.testing.assert_allclose(_with_gains(syn, gains).angles, motion, rtol=0, atol=1e-12)
