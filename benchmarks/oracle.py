@@ -44,7 +44,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+if str(Path(__file__).resolve().parent) not in sys.path:
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ceiling import _no_measurement_noise  # noqa: E402
 
 EMOTIONS = ("neutral", "sadness", "happiness", "anger")
@@ -257,16 +258,26 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="benchmarks/oracle.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--seed", type=int, default=2007, help="corpus seed (default 2007, the shipped corpus)")
     p.add_argument("--sentences", type=int, default=40, help="sentences of the corpus (default 40)")
-    p.add_argument("--model", help="a model folder fitted on that corpus (default: fit and calibrate one)")
+    p.add_argument("--model", help="a model folder fitted on the corpus of --seed and --sentences (not checked: "
+                   "every seed's corpus has the same utterance ids); default: fit and calibrate one")
     p.add_argument("--draws", type=int, default=20, help="process draws (default 20)")
     p.add_argument("--json", help="write the criteria and the evaluations to this file")
     args = p.parse_args(argv)
     if args.draws < 1:
         p.error(f"--draws: expected an integer >= 1, got {args.draws}")
+    from bayeshead._errors import BayesheadError
     from bayeshead.synthetic import generate_corpus
 
     say = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
     corpus = generate_corpus(n_sentences=args.sentences, rng=args.seed)
+    try:
+        return _run(args, corpus, say)
+    except (BayesheadError, RuntimeError, OSError) as exc:  # e.g. a model of another corpus
+        print(f"benchmarks/oracle.py: error: {exc}", file=sys.stderr)
+        return 1
+
+
+def _run(args, corpus, say) -> int:
     if args.model:
         model, calibration = _calibration(args.model)
     else:
