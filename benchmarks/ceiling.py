@@ -51,21 +51,30 @@ def _no_measurement_noise():
 
 
 def _renderer(seed: int, n_sentences: int):
-    """render(index, emotion, parameters) with the random streams of generate_corpus (one speaker).
+    """render(index, emotion, parameters, head_rng=None) with the random streams of generate_corpus (one speaker).
+
+    The motion, or with ``rendition=True`` the whole :class:`Rendition`;
+    ``head_rng`` as in :func:`bayeshead.synthetic.render`.
 
     Spawning advances a generator's spawn counter, so every call grows the tree anew from the seed.
     """
     from bayeshead.synthetic import generator as g
 
-    def render(index: int, emotion: str, parameters):
+    def render(index: int, emotion: str, parameters, head_rng=None, *, rendition: bool = False):
         sentence_root, speaker_root = g.as_generator(seed).spawn(2)
         speaker = g.draw_speaker(0, rng=speaker_root.spawn(1)[0])
         skel_rng, *children = sentence_root.spawn(n_sentences)[index].spawn(1 + len(g.EMOTIONS))
         skeleton = g.draw_skeleton(g.sentence_id(index), rng=skel_rng)
         process_rng, _ = children[g.EMOTIONS.index(emotion)].spawn(2)
-        return g.render(skeleton, emotion, speaker=speaker, parameters=parameters, rng=process_rng).motion
+        r = g.render(skeleton, emotion, speaker=speaker, parameters=parameters, rng=process_rng, head_rng=head_rng)
+        return r if rendition else r.motion
 
     return render
+
+
+def known_parameters(par):
+    """``par`` without the parts no speech can tell: gestures, drift and the per-nod size jitter."""
+    return dataclasses.replace(par, nod_jitter=0.0, gesture_gain=(0.0, 0.0, 0.0), drift_sd=(0.0, 0.0, 0.0))
 
 
 def measure(seed: int = 2007, n_sentences: int = 40) -> dict:
@@ -84,7 +93,7 @@ def measure(seed: int = 2007, n_sentences: int = 40) -> dict:
         for u, i in zip(held, index):  # the same random streams as the corpus
             if not np.array_equal(render(i, e, par), u.motion):
                 raise RuntimeError(f"{u.utterance_id}: re-rendered motion differs from the corpus")
-        known = dataclasses.replace(par, nod_jitter=0.0, gesture_gain=(0.0, 0.0, 0.0), drift_sd=(0.0, 0.0, 0.0))
+        known = known_parameters(par)
         variants = {
             "ceiling": known,
             "no_accent_lean": dataclasses.replace(known, accent_gain=(par.accent_gain[0], 0.0, 0.0)),

@@ -46,7 +46,7 @@ import numpy as np
 
 if str(Path(__file__).resolve().parent) not in sys.path:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ceiling import _no_measurement_noise  # noqa: E402
+from ceiling import _no_measurement_noise, _renderer, known_parameters  # noqa: E402
 
 EMOTIONS = ("neutral", "sadness", "happiness", "anger")
 
@@ -169,24 +169,19 @@ class _Takes:
 
 def _process(seed: int, n_sentences: int, kind: str, draw_seed: int):
     """motion(u, gen) of the generator for corpus ``seed``: ``kind`` "draw" or "ceiling"."""
-    from bayeshead.synthetic import generator as g
     from bayeshead.synthetic.parameters import EMOTION_PARAMETERS
+
+    render = _renderer(seed, n_sentences)
 
     def motion(u, gen):
         index = int(u.sentence.lstrip("s"))
-        sentence_root, speaker_root = g.as_generator(seed).spawn(2)  # the streams of generate_corpus
-        speaker = g.draw_speaker(0, rng=speaker_root.spawn(1)[0])
-        skel_rng, *children = sentence_root.spawn(n_sentences)[index].spawn(1 + len(g.EMOTIONS))
-        skeleton = g.draw_skeleton(g.sentence_id(index), rng=skel_rng)
-        process_rng, _ = children[g.EMOTIONS.index(u.emotion)].spawn(2)
         par = EMOTION_PARAMETERS[u.emotion]
         if kind == "ceiling":
-            par = dataclasses.replace(par, nod_jitter=0.0, gesture_gain=(0.0,) * 3, drift_sd=(0.0,) * 3)
             with _no_measurement_noise():
-                r = g.render(skeleton, u.emotion, speaker=speaker, parameters=par, rng=process_rng)
+                r = render(index, u.emotion, known_parameters(par), rendition=True)
         else:
             head = np.random.default_rng([draw_seed, int(gen.integers(2**63))])
-            r = g.render(skeleton, u.emotion, speaker=speaker, parameters=par, rng=process_rng, head_rng=head)
+            r = render(index, u.emotion, par, head, rendition=True)
         # a stored corpus made on another machine differs in the last bits (BLAS kernels): about 1e-9 here
         if not np.allclose(r.prosody, u.prosody, rtol=1e-8, atol=1e-8):
             raise RuntimeError(f"{u.utterance_id}: re-rendered prosody differs from the corpus")
