@@ -1,4 +1,5 @@
 """The end-to-end synthesizer: fit, decode, synthesize, save/load, evaluate."""
+import dataclasses
 import json
 from pathlib import Path
 
@@ -112,6 +113,45 @@ def test_emotion_statistics_are_the_training_utterances_and_survive_saving(fitte
     assert HeadMotionSynthesizer.from_arrays(meta, older).emotion_stats_ == {}
     with pytest.raises(FileFormatError, match="emotion statistics have shapes"):
         HeadMotionSynthesizer.from_arrays(meta, {**arrays, "emotion_mean": arrays["emotion_mean"][:1]})
+
+
+def test_training_utterances_are_checked_against_the_fit(fitted, demo_split, tmp_path):
+    """train_summary_: one row per training utterance (frames, mean F0, energy, pitch angle), stored with the
+    model. evaluate and the calibration refuse a corpus whose training ids hold other utterances (another
+    seed's synthetic corpus has the same ids), accept the fit's corpus and held_out_only=False; a folder
+    written before the summary checks nothing; a bad summary is refused on load."""
+    from bayeshead.bayes.simulator import emotion_sentences
+    from bayeshead.synthetic import generate_corpus
+
+    corpus, train, _ = demo_split
+    assert fitted.train_summary_.shape == (len(fitted.train_ids_), 4)
+    u = train[0]
+    np.testing.assert_array_equal(
+        fitted.train_summary_[0], [u.prosody.shape[0], u.prosody[:, 0].mean(), u.prosody[:, 1].mean(), u.motion[:, 0].mean()]
+    )
+    fitted.check_training_utterances(corpus)  # the fit's own corpus passes
+    other = generate_corpus(n_sentences=40, rng=5)
+    assert set(fitted.train_ids_) <= set(other.ids)
+    with pytest.raises(InputError, match=r"utterance s\d+_\w+ has a training id of the model but is not"):
+        evaluate(fitted, other, protocol=False)
+    with pytest.raises(InputError, match="not the utterance it was fitted on"):
+        emotion_sentences(fitted, other, "anger")
+    evaluate(fitted, other.select(sentence=other.sentences[:2]), protocol=False, held_out_only=False)
+    # the last bits of a corpus stored on another machine do not count; a changed frame does
+    fitted.check_training_utterances([dataclasses.replace(u, prosody=u.prosody * (1 + 1e-12))])
+    changed = u.prosody.copy()
+    changed[len(changed) // 2, 1] += 10.0
+    with pytest.raises(InputError, match=u.utterance_id):
+        fitted.check_training_utterances([dataclasses.replace(u, prosody=changed)])
+    fitted.save(tmp_path / "m")
+    back = HeadMotionSynthesizer.load(tmp_path / "m")
+    assert back.train_summary_.tobytes() == fitted.train_summary_.tobytes()
+    meta, arrays = fitted.to_arrays()
+    older = HeadMotionSynthesizer.from_arrays(meta, {k: v for k, v in arrays.items() if k != "train_summary"})
+    assert older.train_summary_ is None
+    older.check_training_utterances(other)  # nothing to check against
+    with pytest.raises(FileFormatError, match="train_summary has shape"):
+        HeadMotionSynthesizer.from_arrays(meta, {**arrays, "train_summary": arrays["train_summary"][:3]})
 
 
 def test_model_from_another_version_is_refused(fitted, tmp_path):

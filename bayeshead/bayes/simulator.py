@@ -214,6 +214,7 @@ def emotion_sentences(model, corpus, emotion) -> EmotionSentences:
     e = model._emotion(emotion)
     train = set(model.train_ids_)
     utts = [u for u in corpus if u.emotion == e and u.utterance_id in train]
+    model.check_training_utterances(utts)
     if len(utts) < MIN_SENTENCES:
         raise InputError(
             f"emotion {e!r}: {len(utts)} training sentence(s) in the corpus; calibration needs at least "

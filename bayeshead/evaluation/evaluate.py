@@ -301,6 +301,8 @@ def evaluate(
         chk.integer(n_bootstrap, "n_bootstrap", minimum=0)
     model._check_fitted()
     train = set(model.train_ids_)
+    if held_out_only:  # the split goes by id: the training ids must be the fit's utterances
+        model.check_training_utterances(corpus)
     test = [u for u in corpus if u.utterance_id not in train] if held_out_only else list(corpus)
     test = [u for u in test if u.emotion in model.emotions_]
     if not test:

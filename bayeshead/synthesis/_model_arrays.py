@@ -30,6 +30,8 @@ def model_to_arrays(self) -> tuple[dict, dict[str, np.ndarray]]:
     arrays["speaker_mean"] = np.stack([self.speaker_stats_[s].mean for s in speakers])
     arrays["speaker_std"] = np.stack([self.speaker_stats_[s].std for s in speakers])
     arrays["speaker_n_frames"] = np.array([self.speaker_stats_[s].n_frames for s in speakers], dtype=np.int64)
+    if getattr(self, "train_summary_", None) is not None:
+        arrays["train_summary"] = np.asarray(self.train_summary_, dtype=np.float64)
     # raw prosody statistics per emotion (the live stream's start), in the order of meta["emotions"]
     if self.emotion_stats_:
         arrays["emotion_mean"] = np.stack([self.emotion_stats_[e].mean for e in self.emotions_])
@@ -93,6 +95,12 @@ def model_from_arrays(cls, meta: dict, arrays: dict):
         }
         self.emotions_ = tuple(normalize_emotion(e) for e in meta["emotions"])
         self.train_ids_ = tuple(str(x) for x in meta["train_ids"])
+        self.train_summary_ = None  # absent from folders written before it was stored: nothing to check against
+        if "train_summary" in arrays:
+            ts = np.asarray(arrays["train_summary"], dtype=np.float64)
+            if ts.shape != (len(self.train_ids_), 4) or not np.all(np.isfinite(ts)):
+                raise ValueError(f"train_summary has shape {ts.shape}, expected ({len(self.train_ids_)}, 4), finite")
+            self.train_summary_ = ts
         # absent from folders written before they were stored (the live stream then starts from the speakers' stats)
         self.emotion_stats_ = {}
         if "emotion_mean" in arrays:

@@ -154,6 +154,15 @@ class BaseTrajectory:
     log_prob: float
 
 
+def utterance_summary(u) -> np.ndarray:
+    """What identifies a training utterance (:meth:`HeadMotionSynthesizer.check_training_utterances`).
+
+    ``[prosody frames, mean F0, mean energy, mean pitch angle]`` (raw units).
+    """
+    p = np.asarray(u.prosody, dtype=np.float64)
+    return np.array([p.shape[0], p[:, 0].mean(), p[:, 1].mean(), np.asarray(u.motion, dtype=np.float64)[:, 0].mean()])
+
+
 class HeadMotionSynthesizer:
     """Speech-driven, emotion-dependent head motion (paper Sec. V; see the module notes).
 
@@ -260,6 +269,10 @@ class HeadMotionSynthesizer:
     emotions_ : tuple of str
     train_ids_ : tuple of str
         Utterances the model was fitted on (evaluation uses the others).
+    train_summary_ : ndarray (len(train_ids_), 4) or None
+        Per training utterance: prosody frames, mean F0, mean energy and
+        mean pitch angle, which :meth:`check_training_utterances` compares
+        with a corpus. None for model folders written before it was stored.
     """
 
     def __init__(
@@ -459,6 +472,7 @@ class HeadMotionSynthesizer:
         self.bigram_ = BigramModel(self.pseudo_count).fit(group_label_sequences(segs, emos), n_clusters=self.n_clusters)
         self.emotions_ = tuple(e for e in EMOTIONS if e in self.hmms_.emotions_)
         self.train_ids_ = tuple(corpus.ids)
+        self.train_summary_ = np.stack([utterance_summary(u) for u in corpus])
         self.key_step_ = self._method_key_step()
         self._fit_insertion(prosody, segs, emos, say)
         self.__dict__.pop("pose_regression_", None)
@@ -542,6 +556,41 @@ class HeadMotionSynthesizer:
     def _check_fitted(self):
         if not hasattr(self, "hmms_"):
             raise BayesheadError("HeadMotionSynthesizer: not fitted yet; call fit(corpus) or load(path)")
+
+    def check_training_utterances(self, utterances) -> None:
+        """Refuse utterances that carry a training id but are not the ones the model was fitted on.
+
+        :func:`~bayeshead.evaluation.evaluate.evaluate` and the calibration
+        tell the training sentences from the held-out ones by their ids, and
+        every synthetic corpus (whatever its seed) has the same ids: a model
+        fitted on one corpus would otherwise be evaluated or calibrated on
+        another without a word. Each utterance whose id is in
+        ``train_ids_`` must match :attr:`train_summary_` (frame count
+        exactly, means to 1e-6 relative: a corpus stored on another machine
+        differs in the last bits). Models without a summary check nothing.
+
+        Raises
+        ------
+        InputError
+            Naming the first utterance that differs.
+        """
+        self._check_fitted()
+        summary = getattr(self, "train_summary_", None)
+        if summary is None:
+            return
+        index = {uid: i for i, uid in enumerate(self.train_ids_)}
+        for u in utterances:
+            i = index.get(u.utterance_id)
+            if i is None or not (u.has_prosody and u.motion is not None):
+                continue
+            got = utterance_summary(u)
+            if got[0] != summary[i, 0] or not np.allclose(got[1:], summary[i, 1:], rtol=1e-6, atol=1e-9):
+                raise InputError(
+                    f"corpus: utterance {u.utterance_id} has a training id of the model but is not the utterance it was "
+                    f"fitted on ({got[0]:.0f} prosody frames, mean F0 {got[1]:.6g}, energy {got[2]:.6g}, pitch "
+                    f"{got[3]:.6g}; fitted on {summary[i, 0]:.0f}, {summary[i, 1]:.6g}, {summary[i, 2]:.6g}, "
+                    f"{summary[i, 3]:.6g}): evaluate and calibrate need the corpus the model was fitted on"
+                )
 
     def _emotion(self, emotion) -> str:
         self._check_fitted()
