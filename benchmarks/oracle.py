@@ -253,8 +253,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="benchmarks/oracle.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--seed", type=int, default=2007, help="corpus seed (default 2007, the shipped corpus)")
     p.add_argument("--sentences", type=int, default=40, help="sentences of the corpus (default 40)")
-    p.add_argument("--model", help="a model folder fitted on the corpus of --seed and --sentences (not checked: "
-                   "every seed's corpus has the same utterance ids); default: fit and calibrate one")
+    p.add_argument("--model", help="a model folder fitted on the corpus of --seed and --sentences (evaluate checks "
+                   "it for model folders that store their train_summary); default: fit and calibrate one")
     p.add_argument("--draws", type=int, default=20, help="process draws (default 20)")
     p.add_argument("--json", help="write the criteria and the evaluations to this file")
     args = p.parse_args(argv)
