@@ -581,7 +581,7 @@ class HeadMotionSynthesizer:
         index = {uid: i for i, uid in enumerate(self.train_ids_)}
         for u in utterances:
             i = index.get(u.utterance_id)
-            if i is None or not (u.has_prosody and u.motion is not None):
+            if i is None or not u.has_prosody:
                 continue
             got = utterance_summary(u)
             if got[0] != summary[i, 0] or not np.allclose(got[1:], summary[i, 1:], rtol=1e-6, atol=1e-9):
