@@ -269,7 +269,7 @@ class HeadMotionSynthesizer:
     emotions_ : tuple of str
     train_ids_ : tuple of str
         Utterances the model was fitted on (evaluation uses the others).
-    train_summary_ : ndarray (len(train_ids_), 4) or None
+    train_summary_ : ndarray (n_train, 4) or None
         Per training utterance: prosody frames, mean F0, mean energy and
         mean pitch angle, which :meth:`check_training_utterances` compares
         with a corpus. None for model folders written before it was stored.
