@@ -199,6 +199,69 @@ def _silence_stdout() -> None:
 
 
 # ----------------------------------------------------------------- command
+COMPENSATION_FILE = "stream_compensation.json"
+
+
+def _folder_compensation(model_dir: Path, model, lookahead, rate: int):
+    """The model folder's stream compensation if it was measured at this lookahead, else None (with a note)."""
+    from bayeshead.live import load_compensation
+    from bayeshead.live.stream import stream_lag
+
+    path = Path(model_dir) / COMPENSATION_FILE
+    if not path.exists():
+        return None
+    comp = load_compensation(path)
+    lag = stream_lag(model, rate, lookahead)[0]
+    if comp.lag != lag:
+        _say(f"[live] {path} was measured at a lookahead of {comp.lag} frames, not {lag}: not applied "
+             "(run 'bayeshead compensate' with this --lookahead)")
+        return None
+    return comp
+
+
+def cmd_compensate(args) -> int:
+    import tempfile
+
+    from bayeshead._errors import InputError
+    from bayeshead.cli.commands import _check_new, _load_model
+    from bayeshead.data.corpus import load_corpus
+    from bayeshead.live import fit_compensation
+    from bayeshead.synthetic.audio import write_corpus_wavs
+
+    model = _load_model(args.model)
+    target = args.model / COMPENSATION_FILE
+    if target.exists() and not args.force:
+        raise InputError(f"{target}: the model already has a stream compensation; use --force to replace it")
+    _check_new(target, True)  # the folder must be writable before the work
+    corpus = load_corpus(args.corpus)
+    model.check_training_utterances(corpus)
+    train = set(model.train_ids_)
+    picked, per = [], {}
+    for u in corpus:
+        if u.utterance_id in train and u.emotion in model.emotions_ and per.get(u.emotion, 0) < args.sentences:
+            picked.append(u)
+            per[u.emotion] = per.get(u.emotion, 0) + 1
+    if not picked:
+        raise InputError(f"{args.corpus}: holds none of the model's training sentences; use the corpus it was fitted on")
+    _say(f"[compensate] {len(picked)} training sentences ({', '.join(f'{e} {n}' for e, n in per.items())})")
+    with tempfile.TemporaryDirectory(prefix="bayeshead-compensate-") as tmp:
+        if all(u.audio for u in picked):
+            items = [(u.audio, u.emotion) for u in picked]
+        else:  # speech rendered from the prosody (the synthetic corpora have no audio)
+            _say("[compensate] the corpus has no audio for them: rendering speech from their prosody")
+            sub = corpus.select(ids=[u.utterance_id for u in picked])
+            items = [(u.audio, u.emotion) for u in write_corpus_wavs(sub, tmp, rng=args.seed)]
+        comp = fit_compensation(model, items, lookahead=args.lookahead,
+                                progress=_say if sys.stderr.isatty() else None)
+    print(f"stream compensation at a lookahead of {comp.lag} frames ({comp.lag / 60:.3f} s): gains on the base pose")
+    print(f"{'emotion':<10} {'n':>3} {'pitch':>7} {'yaw':>7} {'roll':>7}")
+    for e, g in comp.gains.items():
+        print(f"{e:<10} {comp.n_sentences[e]:>3} {g[0]:>7.3f} {g[1]:>7.3f} {g[2]:>7.3f}")
+    comp.save(target)
+    _say(f"[compensate] stored in {target}; 'bayeshead live' applies it at this lookahead")
+    return 0
+
+
 def cmd_live(args) -> int:
     from bayeshead._io import atomic_path
     from bayeshead.cli.commands import _check_new, _emotion_option, _load_model, load_model_calibration
@@ -232,10 +295,12 @@ def cmd_live(args) -> int:
         model, emotion, sample_rate=rate, lookahead=args.lookahead, mode=args.mode, alpha=args.alpha,
         calibration=calibration, gains=user_gains(args), sex=args.sex, pitch_floor=args.pitch_floor,
         pitch_ceiling=args.pitch_ceiling, rng=args.seed,
+        compensation=None if args.uncompensated else _folder_compensation(args.model, model, args.lookahead, rate),
     )
     _say(
         f"[live] {emotion} from {source}: lookahead {args.lookahead if args.lookahead is not None else 'default'}, "
         f"delay {stream.delay * 1000:.0f} ms, mode {args.mode}, seed {args.seed}"
+        + ("; compensated" if stream.compensation is not None else "")
         + (f"; VMC to {sender.host}:{sender.port}" if sender else "")
     )
 
@@ -310,6 +375,8 @@ def register(sub) -> None:
                    help="map: the most probable motion; posterior: one sampled take (default map)")
     p.add_argument("--alpha", type=T.nonneg_float, default=None, help="noise attenuation (default: the model's, or a calibration draw)")
     p.add_argument("--uncalibrated", action="store_true", help="ignore the model's calibration posterior")
+    p.add_argument("--uncompensated", action="store_true",
+                   help=f"ignore the model folder's {COMPENSATION_FILE} (from 'bayeshead compensate')")
     p.add_argument("--seed", type=T.seed, default=0, help="random seed (default 0)")
     O.add_gain_arguments(p)
     p.add_argument("--sex", choices=("female", "male"), default=None, help="pitch range of the speaker (default 75-500 Hz)")
@@ -325,3 +392,20 @@ def register(sub) -> None:
                    help="write the poses here ('-': stdout; default stdout, or nothing with --osc)")
     p.add_argument("--force", action="store_true", help="overwrite an existing output file")
     p.set_defaults(func=cmd_live, parser=p)
+
+    p = sub.add_parser(
+        "compensate", help="measure the gains that bring the live stream's amplitude to the offline one",
+        description="Run the live stream and 'synth --wav' on the model's training speech (no noise) and store, per "
+        f"emotion and angle, the gain that scales the stream's base pose to the offline amplitude, as {COMPENSATION_FILE} "
+        "in the model folder. 'bayeshead live' applies it at the lookahead it was measured at.",
+    )
+    p.add_argument("model", type=Path, help="model folder (the gains are stored in it)")
+    p.add_argument("corpus", type=Path, help="corpus with the model's training sentences (their audio, or their prosody "
+                   "rendered as speech when the corpus has no audio)")
+    p.add_argument("--lookahead", type=_lookahead, default=None, metavar="S",
+                   help="the stream's lookahead in seconds (default: the stream's default)")
+    p.add_argument("--sentences", type=T.bounded_int(2, 100000), default=30, metavar="N",
+                   help="training sentences per emotion (default 30)")
+    p.add_argument("--seed", type=T.seed, default=0, help="seed of the rendered speech (default 0)")
+    p.add_argument("--force", action="store_true", help="replace an existing stream compensation")
+    p.set_defaults(func=cmd_compensate)

@@ -110,6 +110,22 @@ def _check_seconds(value, name: str) -> float:
     return float(value)
 
 
+def stream_lag(model, sample_rate: int, lookahead: float | None = None) -> tuple[int, float]:
+    """(lookahead in 60 Hz frames, the fixed part of the delay in s) of a stream on ``model``.
+
+    ``lookahead`` None: the largest lag that keeps the delay within
+    :data:`DELAY_TARGET_S`.
+    """
+    step = int(model.key_step_)
+    hop = max(1, int(round(HOP_S * sample_rate)))
+    fixed = hop / sample_rate + PRAAT_MARGIN_S + DERIVATIVE_FRAMES / PROSODY_RATE + 2 * step / MOTION_RATE
+    if lookahead is None:
+        return max(0, int(math.floor((DELAY_TARGET_S - fixed) * PROSODY_RATE + 1e-9))), fixed
+    if isinstance(lookahead, bool) or not isinstance(lookahead, numbers.Real) or not 0 <= lookahead <= MAX_LOOKAHEAD_S:
+        raise InputError(f"lookahead: expected seconds in [0, {MAX_LOOKAHEAD_S:g}], got {lookahead!r}")
+    return int(round(float(lookahead) * PROSODY_RATE)), fixed
+
+
 class HeadMotionStream:
     """Speech audio in blocks -> head poses at 120 Hz with a bounded delay.
 
@@ -150,11 +166,16 @@ class HeadMotionStream:
         every :meth:`reset`) from ``rng`` before any noise, as
         :meth:`HeadMotionSynthesizer.synthesize` does; the drawn side is
         :attr:`side`. Models without a side ignore it (:attr:`side` None).
+    compensation : StreamCompensation, optional
+        Gains that scale the base pose about the emotion's mean pose to the
+        offline amplitude (:mod:`bayeshead.live.compensation`), measured
+        for this model at this lookahead; emotions it does not hold are
+        left unscaled.
     """
 
     def __init__(self, model, emotion, *, sample_rate: int = 16000, lookahead: float | None = None, mode: str = "map",
                  alpha: float | None = None, calibration=None, gains=None, pitch_floor=None, pitch_ceiling=None,
-                 sex=None, rng=None, engine: str = "numpy", side=None):
+                 sex=None, rng=None, engine: str = "numpy", side=None, compensation=None):
         model._check_fitted()
         if engine not in ("numpy", "numba"):
             raise InputError(f"engine: expected 'numpy' or 'numba', got {engine!r}")
@@ -169,15 +190,10 @@ class HeadMotionStream:
         self.mode = mode
         self.step = int(model.key_step_)
         self.hop = max(1, int(round(HOP_S * self.sample_rate)))
-        fixed = self.hop / self.sample_rate + PRAAT_MARGIN_S + DERIVATIVE_FRAMES / PROSODY_RATE + 2 * self.step / MOTION_RATE
-        if lookahead is None:
-            self.lag = max(0, int(math.floor((DELAY_TARGET_S - fixed) * PROSODY_RATE + 1e-9)))
-        else:
-            if isinstance(lookahead, bool) or not isinstance(lookahead, numbers.Real) or not 0 <= lookahead <= MAX_LOOKAHEAD_S:
-                raise InputError(f"lookahead: expected seconds in [0, {MAX_LOOKAHEAD_S:g}], got {lookahead!r}")
-            self.lag = int(round(float(lookahead) * PROSODY_RATE))
+        self.lag, fixed = stream_lag(model, self.sample_rate, lookahead)
         self.lookahead = self.lag / PROSODY_RATE
         self.delay = fixed + self.lookahead
+        self.compensation = self._check_compensation(compensation)
         floor, ceiling = self._pitch_range(pitch_floor, pitch_ceiling, sex)
         self.alpha = None if alpha is None else _check_alpha(alpha)
         self.calibration = calibration
@@ -197,6 +213,21 @@ class HeadMotionStream:
         self._center_priors: dict[str, np.ndarray] = {}
         self.record = None  # a list to collect (raw features) for diagnostics
         self.reset()
+
+    def _check_compensation(self, comp):
+        if comp is None:
+            return None
+        from bayeshead.live.compensation import StreamCompensation, model_id_of
+
+        if not isinstance(comp, StreamCompensation):
+            raise InputError(f"compensation: expected a StreamCompensation (load_compensation), got {type(comp).__name__}")
+        if comp.model_id != model_id_of(self.model):
+            raise InputError(f"compensation: measured for model {comp.model_id[:12]}, not this one "
+                             f"({model_id_of(self.model)[:12]}); measure it again (fit_compensation)")
+        if comp.lag != self.lag:
+            raise InputError(f"compensation: measured at a lookahead of {comp.lag} frames ({comp.lag / PROSODY_RATE:.3f} s), "
+                             f"the stream's is {self.lag} ({self.lookahead:.3f} s); use that lookahead or measure it again")
+        return comp
 
     def _pitch_range(self, floor, ceiling, sex):
         floor, ceiling = _positive_hz(floor, "pitch_floor"), _positive_hz(ceiling, "pitch_ceiling")
@@ -233,7 +264,10 @@ class HeadMotionStream:
 
     def _branch(self, emotion: str, start: int, ramp: int) -> dict:
         alpha, gains = self._theta(emotion)
-        return {"emotion": emotion, "start": start, "ramp": ramp, "alpha": alpha, "gains": gains,
+        comp = None if self.compensation is None else self.compensation.gain(emotion)
+        comp = None if comp is None or np.all(comp == 1.0) else comp  # gains of 1: the base pose as it is, bit for bit
+        return {"emotion": emotion, "start": start, "ramp": ramp, "alpha": alpha, "gains": gains, "comp": comp,
+                "center": None if comp is None else self._center_prior(emotion),
                 "decoder": FixedLagDecoder(self.model, emotion, self.lag, self.mode, self.path_rng, start,
                                            engine=self.engine, side=self.side)}
 
@@ -353,6 +387,8 @@ class HeadMotionStream:
         t = self.next_t
         for b in active:
             p, c, _ = b["decoder"].step(self._z_window)
+            if b["comp"] is not None:  # the causal base pose scaled to the offline amplitude
+                p = b["center"] + b["comp"] * (p - b["center"])
             if pose is None:
                 pose, cluster, alpha, gains = p, c, b["alpha"], b["gains"]
                 continue
@@ -394,8 +430,8 @@ class HeadMotionStream:
         self.frames_out = int(frames[-1]) + 1
         return Poses(frames / MOTION_RATE, out, clusters)
 
-    def _center_prior(self) -> np.ndarray:
-        e = self.emotion
+    def _center_prior(self, emotion: str | None = None) -> np.ndarray:
+        e = self.emotion if emotion is None else emotion
         if e not in self._center_priors:  # the mean of the emotion's cluster means, once per emotion
             self._center_priors[e] = self.model.means_[self.model.support(e)].mean(axis=0)
         return self._center_priors[e]
