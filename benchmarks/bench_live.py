@@ -14,7 +14,10 @@ Quality: held-out sentences of the shipped synthetic corpus rendered as speech
 clips, alpha = 0 on both sides; first canonical correlation of the live output
 with the offline ``model.synthesize_wav`` output per sentence (median), and the
 relative deviation of the Table I statistics (per-sentence means), for
-lookaheads 0, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0 s. Delay: the declared
+lookaheads 0, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0 s; and at the default lookahead
+on all 40 held-out sentences (``--quick``: 4), without and with the stream
+compensation (:mod:`bayeshead.live.compensation`) measured on 30 training
+sentences per emotion rendered the same way (``--quick``: 2). Delay: the declared
 ``stream.delay`` and the largest measured lag (audio pushed so far minus the
 time of a pose output) over 10 ms blocks. Cost: the compute time of every
 10 ms block (160 samples at 16 kHz) on one core, median and p99; memory: peak
@@ -61,12 +64,24 @@ def _wavs(n_synth: int, folder: Path) -> list[tuple[Path, str]]:
     return items
 
 
-def _live(model, wav, emotion, lookahead):
+def _train_wavs(n_per_emotion: int, folder: Path) -> list[tuple[Path, str]]:
+    """Training sentences of the shipped corpus rendered as speech, ``n_per_emotion`` per emotion."""
+    from bayeshead.demo import load_demo_corpus
+    from bayeshead.synthetic.audio import write_corpus_wavs
+
+    train, _ = load_demo_corpus()[0].split(test_fraction=0.25, rng=0)
+    ids = [u.utterance_id for e in train.emotions for u in list(train.select(emotion=e))[:n_per_emotion]]
+    out = write_corpus_wavs(train.select(ids=ids), folder, rng=0, force=True)
+    return [(Path(u.audio), u.emotion) for u in out]
+
+
+def _live(model, wav, emotion, lookahead, compensation=None):
     from bayeshead.features.audio import load_audio
     from bayeshead.live import HeadMotionStream, Poses
 
     a = load_audio(wav)
-    s = HeadMotionStream(model, emotion, sample_rate=a.sample_rate, lookahead=lookahead, alpha=0.0, rng=0)
+    s = HeadMotionStream(model, emotion, sample_rate=a.sample_rate, lookahead=lookahead, alpha=0.0, rng=0,
+                         compensation=compensation)
     hop = a.sample_rate // 100
     parts = [s.push(a.samples[i : i + hop]) for i in range(0, a.n_samples, hop)]
     parts.append(s.flush())
@@ -81,7 +96,7 @@ def _group(wav: Path) -> str:
     return "crema_d" if "crema_d" in Path(wav).parts else "held_out"
 
 
-def quality(model, items) -> dict:
+def quality(model, items, *, lookaheads=None, compensation=None) -> dict:
     from bayeshead.analysis.cca import first_canonical_correlation
     from bayeshead.analysis.statistics import per_sentence_statistics
 
@@ -89,8 +104,8 @@ def quality(model, items) -> dict:
     ref = {k: np.nanmean(v) for k, v in per_sentence_statistics(offline).items() if k != "n_frames"}
     groups = np.array([_group(w) for w, _ in items])
     rows = []
-    for la in LOOKAHEADS:
-        live = [_live(model, w, e, la) for w, e in items]
+    for la in LOOKAHEADS if lookaheads is None else lookaheads:
+        live = [_live(model, w, e, la, compensation) for w, e in items]
         cca = np.array([first_canonical_correlation(a, b) for a, b in zip(live, offline)])
         st = {k: np.nanmean(v) for k, v in per_sentence_statistics(live).items() if k != "n_frames"}
         dev = {k: float((st[k] - ref[k]) / ref[k]) for k in ref}
@@ -215,6 +230,19 @@ def main(argv=None) -> int:
         items = _wavs(4 if args.quick else 12, Path(tmp))
         print(f"quality on {len(items)} sentences")
         out["quality"] = quality(model, items)
+        # the amplitude compensation (bayeshead compensate), measured on training sentences at the default lookahead
+        from bayeshead.live import fit_compensation
+        from bayeshead.live.stream import stream_lag
+
+        n_train = 2 if args.quick else 30
+        comp = fit_compensation(model, _train_wavs(n_train, Path(tmp) / "train"))
+        la = stream_lag(model, 16000)[0] / 60.0
+        every = _wavs(4 if args.quick else 40, Path(tmp) / "all")  # all 40 held-out sentences: 12 say too little
+        print(f"default lookahead on {len(every)} sentences, without and with the stream compensation measured on "
+              f"{n_train} training sentences per emotion:")
+        out["compensated"] = {"n_train_per_emotion": n_train, "gains": {e: g.tolist() for e, g in comp.gains.items()},
+                              "plain": quality(model, every, lookaheads=(la,)),
+                              "compensated": quality(model, every, lookaheads=(la,), compensation=comp)}
     out["cost"] = cost(model, 20.0 if args.quick else 120.0)
     c = out["cost"]
     print(f"cost per 10 ms block: median {c['median_ms']:.3f} ms  p99 {c['p99_ms']:.3f} ms  max {c['max_ms']:.2f} ms "
