@@ -47,15 +47,20 @@ def _pin():
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 
 
-def _wavs(n_synth: int, folder: Path) -> list[tuple[Path, str]]:
+def _split_speech(part: str, pick, folder: Path) -> list[tuple[Path, str]]:
+    """Utterances of the shipped corpus's "train" or "test" split rendered as speech: ``pick(split)`` gives their ids."""
     from bayeshead.demo import load_demo_corpus
     from bayeshead.synthetic.audio import write_corpus_wavs
 
-    corpus = load_demo_corpus()[0]
-    _, test = corpus.split(test_fraction=0.25, rng=0)
-    sub = test.select(ids=[u.utterance_id for u in list(test)[:n_synth]])
-    out = write_corpus_wavs(sub, folder, rng=0, force=True)
-    items = [(Path(u.audio), u.emotion) for u in list(out)[:n_synth]]
+    train, test = load_demo_corpus()[0].split(test_fraction=0.25, rng=0)
+    split = train if part == "train" else test
+    out = write_corpus_wavs(split.select(ids=pick(split)), folder, rng=0, force=True)
+    return [(Path(u.audio), u.emotion) for u in out]
+
+
+def _wavs(n_synth: int, folder: Path) -> list[tuple[Path, str]]:
+    """The first ``n_synth`` held-out sentences rendered as speech, and the shipped CREMA-D clips."""
+    items = _split_speech("test", lambda test: [u.utterance_id for u in list(test)[:n_synth]], folder)
     emo = {"ANG": "anger", "HAP": "happiness", "NEU": "neutral", "SAD": "sadness"}
     for wav in sorted((REPO / "tests" / "data" / "crema_d" / "speech").glob("*.wav")):
         e = emo.get(wav.stem.split("_")[2])
@@ -66,13 +71,10 @@ def _wavs(n_synth: int, folder: Path) -> list[tuple[Path, str]]:
 
 def _train_wavs(n_per_emotion: int, folder: Path) -> list[tuple[Path, str]]:
     """Training sentences of the shipped corpus rendered as speech, ``n_per_emotion`` per emotion."""
-    from bayeshead.demo import load_demo_corpus
-    from bayeshead.synthetic.audio import write_corpus_wavs
-
-    train, _ = load_demo_corpus()[0].split(test_fraction=0.25, rng=0)
-    ids = [u.utterance_id for e in train.emotions for u in list(train.select(emotion=e))[:n_per_emotion]]
-    out = write_corpus_wavs(train.select(ids=ids), folder, rng=0, force=True)
-    return [(Path(u.audio), u.emotion) for u in out]
+    return _split_speech(
+        "train", lambda train: [u.utterance_id for e in train.emotions for u in list(train.select(emotion=e))[:n_per_emotion]],
+        folder,
+    )
 
 
 def _live(model, wav, emotion, lookahead, compensation=None):

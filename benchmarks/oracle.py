@@ -93,11 +93,6 @@ def criteria(emotion: dict) -> dict[str, bool]:
     }
 
 
-def _fit_length(x: np.ndarray, n: int) -> np.ndarray:
-    """Cut or tile (repeat from the start) ``x`` to ``n`` rows."""
-    return np.concatenate([x] * int(np.ceil(n / x.shape[0])))[:n]
-
-
 class ProcessSynthesizer:
     """Stands in for a fitted synthesizer in :func:`~bayeshead.evaluation.evaluate.evaluate`.
 
@@ -136,6 +131,7 @@ class ProcessSynthesizer:
         return getattr(self._model, name)
 
     def _draw(self, prosody, emotion, n_frames, gen, *, unscale):
+        from bayeshead.evaluation.evaluate import _fit_length
         from bayeshead.evaluation.protocol import codebook_path
         from bayeshead.synthesis.trajectory import apply_amplitude
 

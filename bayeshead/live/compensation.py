@@ -36,6 +36,7 @@ import numpy as np
 
 from bayeshead._errors import FileFormatError, InputError
 from bayeshead.data.emotions import normalize_emotion
+from bayeshead.geometry.rotations import ANGLE_NAMES
 
 FORMAT = "bayeshead.stream_compensation/1"
 
@@ -114,9 +115,12 @@ def load_compensation(path) -> StreamCompensation:
         raise FileFormatError(f"{path}: bad stream compensation ({exc})") from None
 
 
-def _per_sentence(angles: np.ndarray) -> np.ndarray:
-    """(2, 3): the standard deviation and the range of each angle of one sentence."""
-    return np.stack([angles.std(axis=0), angles.max(axis=0) - angles.min(axis=0)])
+def _amplitude(motions) -> np.ndarray:
+    """(2, 3): the mean per-sentence sd and range of each angle (the Table I statistics)."""
+    from bayeshead.analysis.statistics import per_sentence_statistics
+
+    st = per_sentence_statistics(motions)
+    return np.array([[st[f"{k}_{a}"].mean() for a in ANGLE_NAMES] for k in ("std", "range")])
 
 
 def fit_compensation(model, items, *, lookahead: float | None = None, progress=None) -> StreamCompensation:
@@ -138,7 +142,7 @@ def fit_compensation(model, items, *, lookahead: float | None = None, progress=N
 
     model._check_fitted()
     items = [(Path(p), model._emotion(e)) for p, e in items]
-    ratios: dict[str, list] = {}
+    outputs: dict[str, tuple[list, list]] = {}  # emotion -> (offline, live) per sentence, cut to the shorter
     lag = None
     for k, (path, e) in enumerate(items):
         if progress is not None:
@@ -149,19 +153,20 @@ def fit_compensation(model, items, *, lookahead: float | None = None, progress=N
         live = np.concatenate([stream.push(audio.samples).angles, stream.flush().angles])
         offline = model.synthesize_wav(path, e, alpha=0.0, rng=0).angles
         n = min(live.shape[0], offline.shape[0])
-        ratios.setdefault(e, []).append((_per_sentence(offline[:n]), _per_sentence(live[:n])))
+        off, liv = outputs.setdefault(e, ([], []))
+        off.append(offline[:n])
+        liv.append(live[:n])
     if lag is None:
         raise InputError("items: no audio given; expected (wav, emotion) pairs of the model's training speech")
     gains, counts = {}, {}
-    for e, pairs in ratios.items():
-        if len(pairs) < 2:
-            raise InputError(f"items: {len(pairs)} sentence(s) of {e!r}; the gains need at least 2 per emotion")
-        off = np.mean([p[0] for p in pairs], axis=0)  # (2, 3): mean sd, mean range
-        liv = np.mean([p[1] for p in pairs], axis=0)
-        if np.any(liv <= 0) or np.any(off <= 0):
+    for e, (off, liv) in outputs.items():
+        if len(off) < 2:
+            raise InputError(f"items: {len(off)} sentence(s) of {e!r}; the gains need at least 2 per emotion")
+        so, sl = _amplitude(off), _amplitude(liv)
+        if np.any(sl <= 0) or np.any(so <= 0):
             raise InputError(f"items: the {e!r} sentences do not move an angle (sd or range 0); cannot scale it")
-        gains[e] = np.sqrt((off[0] / liv[0]) * (off[1] / liv[1]))
-        counts[e] = len(pairs)
+        gains[e] = np.sqrt((so[0] / sl[0]) * (so[1] / sl[1]))
+        counts[e] = len(off)
     return StreamCompensation(model_id_of(model), int(lag), gains, counts)
 
 

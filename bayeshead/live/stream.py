@@ -221,9 +221,10 @@ class HeadMotionStream:
 
         if not isinstance(comp, StreamCompensation):
             raise InputError(f"compensation: expected a StreamCompensation (load_compensation), got {type(comp).__name__}")
-        if comp.model_id != model_id_of(self.model):
+        mine = model_id_of(self.model)
+        if comp.model_id != mine:
             raise InputError(f"compensation: measured for model {comp.model_id[:12]}, not this one "
-                             f"({model_id_of(self.model)[:12]}); measure it again (fit_compensation)")
+                             f"({mine[:12]}); measure it again (fit_compensation)")
         if comp.lag != self.lag:
             raise InputError(f"compensation: measured at a lookahead of {comp.lag} frames ({comp.lag / PROSODY_RATE:.3f} s), "
                              f"the stream's is {self.lag} ({self.lookahead:.3f} s); use that lookahead or measure it again")
