@@ -106,6 +106,7 @@ class RunningProminence:
         self.time_constants = check_time_constants(time_constants, "time_constants")
         phi = np.repeat([np.exp(-1.0 / (tau * rate)) for tau in self.time_constants], len(_COLUMNS))
         self.phi, self.gain = phi, 1.0 - phi
+        self.phi_list, self.gain_list = self.phi.tolist(), self.gain.tolist()
         self.reset()
 
     def reset(self) -> None:
@@ -125,12 +126,16 @@ class RunningProminence:
             return x.copy()
         if x.shape[0] == 0:
             return np.empty((0, self.n_features))
-        out = np.empty((x.shape[0], self.n_features))
-        out[:, : x.shape[1]] = x
-        v = np.tile(x[:, list(_COLUMNS)], len(self.time_constants))
-        m = v[0].copy() if self.mean is None else self.mean
-        for i in range(x.shape[0]):
-            m = self.gain * v[i] + self.phi * m
-            out[i, x.shape[1] :] = v[i] - m
+        # in Python floats: numpy's elementwise operations on a few values, the same bits, without its call cost
+        gain, phi, n_tau = self.gain_list, self.phi_list, len(self.time_constants)
+        rows = x.tolist()
+        m = self.mean
+        if m is None:
+            m = [rows[0][c] for c in _COLUMNS] * n_tau
+        for row in rows:
+            v = [row[c] for c in _COLUMNS] * n_tau
+            for k, x_k in enumerate(v):
+                m[k] = gain[k] * x_k + phi[k] * m[k]
+                row.append(x_k - m[k])
         self.mean = m
-        return out
+        return np.array(rows)

@@ -20,8 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from bayeshead.synthesis.squad import _squad_euler, squad_interval_euler
-from bayeshead.synthesis.trajectory import _check_covariances, _color
+from bayeshead.synthesis.squad import _squad_euler, _squad_interval_euler_f
+from bayeshead.synthesis.trajectory import _check_covariances
 
 
 class LiveTrajectory:
@@ -42,6 +42,7 @@ class LiveTrajectory:
     def __init__(self, covariances, step: int, rng, *, engine: str = "numpy"):
         self.engine = engine
         self.chol = _check_covariances(covariances)
+        self.chol_rows = self.chol.tolist()
         self.step = int(step)
         self.rng = rng
         self.n_known = 0  # 120 Hz frames whose base pose is known
@@ -50,17 +51,27 @@ class LiveTrajectory:
 
     def add(self, pose: np.ndarray, cluster: int, alpha: float) -> None:
         """The base pose of the next 60 Hz frame: 120 Hz frames ``2 t`` and ``2 t + 1``."""
-        e = self.rng.standard_normal((2, 3))
-        for j in range(2):
-            f = self.n_known + j
-            if f % self.step == 0:
-                self._add_key(f, pose, cluster, alpha, e[j])
-        self._last = (pose, cluster, alpha, e)
-        self.n_known += 2
+        self.add_many(np.asarray(pose, dtype=float)[None], [cluster], alpha)
+
+    def add_many(self, poses: np.ndarray, clusters, alpha: float) -> None:
+        """The base poses of the next ``n`` 60 Hz frames: one standard normal triple per 120 Hz frame, in frame
+        order (one draw of ``(2 n, 3)`` is ``n`` draws of ``(2, 3)``, so batches do not change the noise)."""
+        n = poses.shape[0]
+        e = self.rng.standard_normal((2 * n, 3))
+        step, f = self.step, self.n_known
+        for j in range(2 * n):
+            if (f + j) % step == 0:
+                self._add_key(f + j, poses[j // 2], int(clusters[j // 2]), alpha, e[j])
+        self._last = (poses[-1], int(clusters[-1]), alpha, e[-2:])
+        self.n_known += 2 * n
 
     def _add_key(self, f, pose, cluster, alpha, e) -> None:
-        z = pose + alpha * _color(self.chol, np.array([cluster]), e[None])[0]
-        self.keys.append((f, z))
+        # Z = Y + alpha L_c E in Python floats: the products and sums of _color, in its order (the same bits)
+        (l00, _, _), (l10, l11, _), (l20, l21, l22) = self.chol_rows[cluster]
+        e0, e1, e2 = (float(v) for v in e)
+        p0, p1, p2 = (float(v) for v in pose)
+        w = (l00 * e0, l10 * e0 + l11 * e1, l20 * e0 + l21 * e1 + l22 * e2)
+        self.keys.append((f, (p0 + alpha * w[0], p1 + alpha * w[1], p2 + alpha * w[2])))
 
     def emit(self) -> tuple[np.ndarray, np.ndarray]:
         """Frames whose SQUAD inputs are all known: (frames (n,), angles (n, 3))."""
@@ -92,7 +103,7 @@ class LiveTrajectory:
             self._release(i)
             i = 1
         if not frames and self.next_interval == last:  # only the last key is left
-            z = self.keys[-1][1]
+            z = np.array(self.keys[-1][1])
             frames.append(np.array([last]))
             angles.append(_squad_euler(z[None], np.array([0]), 1, time_weighted=True, engine=self.engine))
         self.keys = []
@@ -110,7 +121,7 @@ class LiveTrajectory:
         hi = min(i + 2, len(self.keys) - 1)
         kf = [self.keys[j][0] for j in range(lo, hi + 1)]
         z = [self.keys[j][1] for j in range(lo, hi + 1)]
-        x = squad_interval_euler(z, [b - a for a, b in zip(kf, kf[1:])], i - lo, time_weighted=True, include_end=last)
+        x = _squad_interval_euler_f(z, [b - a for a, b in zip(kf, kf[1:])], i - lo, True, last)
         f0 = self.keys[i][0]
         return np.arange(f0, f0 + x.shape[0]), x
 

@@ -468,22 +468,31 @@ def squad_interval_euler(angles, lengths, i: int, *, time_weighted: bool = True,
         Degrees.
     """
     z = [tuple(float(c) for c in k) for k in np.asarray(angles, dtype=float)]
+    return _squad_interval_euler_f(z, [int(v) for v in lengths], i, time_weighted, include_end)
+
+
+def _squad_interval_euler_f(z: list, lengths: list, i: int, time_weighted: bool, include_end: bool) -> np.ndarray:
+    """:func:`squad_interval_euler` on keys given as tuples of floats and lengths as ints."""
     q = []
     for k in z:
         e = _euler_to_quat_f(k)
         if q and sum(a * b for a, b in zip(e, q[-1])) < 0:
             e = (-e[0], -e[1], -e[2], -e[3])
         q.append(e)
-    out = [_quat_to_euler_f(r) for r in _squad_interval_f(q, [int(v) for v in lengths], i, time_weighted, include_end)]
+    out = [_quat_to_euler_f(r) for r in _squad_interval_f(q, lengths, i, time_weighted, include_end)]
     first = z[i]
-    shift = [0.0, 0.0, 0.0]  # the unwrap, then the branch of key i
-    prev = out[0]
-    rows = []
-    for j, r in enumerate(out):
-        if j:
-            shift = [shift[d] - round((r[d] - prev[d]) / 360.0) * 360.0 for d in range(3)]
-            prev = r
-        rows.append([r[d] + shift[d] for d in range(3)])
+    rows = out
+    # the unwrap (a step of more than 180 degrees is a wrap; rounding (r - prev) / 360 is 0 otherwise), then the
+    # branch of key i; without a wrap every shift is 0 (adding it changes no bit the branch's addition keeps)
+    if any(abs(b[d] - a[d]) > 180.0 for a, b in zip(out, out[1:]) for d in range(3)):
+        shift = [0.0, 0.0, 0.0]
+        prev = out[0]
+        rows = []
+        for j, r in enumerate(out):
+            if j:
+                shift = [shift[d] - round((r[d] - prev[d]) / 360.0) * 360.0 for d in range(3)]
+                prev = r
+            rows.append([r[d] + shift[d] for d in range(3)])
     branch = [360.0 * round((first[d] - rows[0][d]) / 360.0) for d in range(3)]
     return np.array(rows, dtype=float) + np.array(branch)
 
