@@ -82,15 +82,16 @@ def test_the_stream_scales_its_base_pose_about_the_emotions_mean(setup):
     def base_poses(**kw):
         a = load_audio(wav)
         s = HeadMotionStream(model, e, sample_rate=a.sample_rate, rng=4, alpha=0.7, **kw)
-        seen, add = [], s.traj.add
+        seen, add_many = [], s.traj.add_many
 
-        def spy(pose, cluster, alpha):
-            seen.append(np.array(pose))
-            return add(pose, cluster, alpha)
+        def spy_many(poses, clusters, alpha):  # every base pose reaches the trajectory here (add calls it)
+            seen.extend(np.array(poses))
+            return add_many(poses, clusters, alpha)
 
-        s.traj.add = spy
+        s.traj.add_many = spy_many
         s.push(a.samples)
         s.flush()
+        assert len(seen) == s.next_t  # every 60 Hz frame's base pose was seen
         return np.array(seen)
 
     plain, scaled = base_poses(), base_poses(compensation=comp)
@@ -111,6 +112,19 @@ def test_compensation_files_round_trip_and_are_checked(setup, tmp_path):
     comp = StreamCompensation(mid, lag, {"anger": np.array([1.25, 0.5, 2.0])}, {"anger": 3})
     back = load_compensation(comp.save(tmp_path / "c.json"))
     assert back.model_id == mid and back.lag == lag and back.n_sentences == {"anger": 3}
+    assert back.praat_frames == comp.praat_frames == HeadMotionStream(model, "anger").praat_frames
+    # a file from before the stream had the option: no stream of today matches it
+    legacy = {k: v for k, v in comp.to_json().items() if k != "praat_frames"}
+    (tmp_path / "old.json").write_text(json.dumps(legacy))
+    old = load_compensation(tmp_path / "old.json")
+    assert old.praat_frames is None
+    for frames in (1, 2):
+        with pytest.raises(InputError, match="earlier version of the stream"):
+            HeadMotionStream(model, "anger", praat_frames=frames, compensation=old)
+    with pytest.raises(InputError, match="measured with 2 frame"):
+        HeadMotionStream(model, "anger", praat_frames=1, compensation=comp)
+    one = StreamCompensation(mid, lag, comp.gains, comp.n_sentences, 1)
+    assert HeadMotionStream(model, "anger", praat_frames=1, compensation=one).compensation is one
     assert back.gains["anger"].tobytes() == comp.gains["anger"].tobytes()
     with pytest.raises(InputError, match="measured for model"):
         HeadMotionStream(model, "anger", compensation=StreamCompensation("0" * 64, lag, {}, {}))
@@ -126,6 +140,8 @@ def test_compensation_files_round_trip_and_are_checked(setup, tmp_path):
         (json.dumps({**good, "gains": {"anger": [1.0, 1.0]}}), "three finite positive"),
         (json.dumps({**good, "gains": {"calm": [1.0, 1.0, 1.0]}, "n_sentences": {"calm": 1}}), "bad stream compensation"),
         (json.dumps({**good, "lookahead_frames": -1}), "lookahead_frames"),
+        (json.dumps({**good, "praat_frames": 0}), "praat_frames"),
+        (json.dumps({**good, "praat_frames": "2"}), "praat_frames"),
         (json.dumps({k: v for k, v in good.items() if k != "model_id"}), "bad stream compensation"),
     ]
     for text, match in bad:
@@ -175,3 +191,11 @@ def test_cli_compensate_then_live_applies_it_at_its_lookahead(setup, tmp_path, c
                  "-o", str(tmp_path / "o2.csv")]) == 0
     assert "not applied" in capsys.readouterr().err
     assert (tmp_path / "o2.csv").read_text() != runs[0]
+    # measured with two frames per Praat run: a stream with one leaves it out, with a note
+    assert main(["live", str(folder), "--emotion", "anger", "--wav", wav, "--alpha", "0", "--praat-frames", "1",
+                 "-o", str(tmp_path / "o3.csv")]) == 0
+    err = capsys.readouterr().err
+    assert "measured with 2 frame(s) per Praat run, not with 1: not applied" in err and "compensated" not in err
+    assert main(["compensate", str(folder), str(corpus), "--sentences", "2", "--praat-frames", "1", "--force"]) == 0
+    assert "1 frame(s) per Praat run" in capsys.readouterr().out
+    assert load_compensation(folder / "stream_compensation.json").praat_frames == 1

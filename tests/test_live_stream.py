@@ -349,7 +349,8 @@ def test_bad_inputs(small_models):
                      (dict(lookahead=-0.1), "lookahead"), (dict(lookahead=5.0), "lookahead"),
                      (dict(mode="best"), "mode"), (dict(gains=(1, -1, 1)), "gains"), (dict(alpha=-1.0), "alpha"),
                      (dict(pitch_floor=300, pitch_ceiling=200), "pitch_ceiling"), (dict(sex="x"), "sex"),
-                     (dict(engine="torch"), "engine")):
+                     (dict(engine="torch"), "engine"), (dict(praat_frames=3), "praat_frames"),
+                     (dict(praat_frames=True), "praat_frames"), (dict(praat_frames=1.5), "praat_frames")):
         with pytest.raises(InputError, match=name):
             HeadMotionStream(model, e, **kw)
     with pytest.raises(InputError, match="emotion"):
@@ -358,3 +359,128 @@ def test_bad_inputs(small_models):
         s.set_emotion("boredom")
     with pytest.raises(InputError, match="transition"):
         s.set_emotion(e, transition=-1)
+
+
+def test_clipping_and_overflow_are_told_apart(small_models):
+    """The push's check is one dot product: a single full-scale sample is still clipping, huge finite samples
+    (whose squares overflow) are clipped audio, not NaN, and a NaN after them is still refused."""
+    model = small_models["regression"]
+    for x in (np.r_[np.zeros(99), 1.0], np.r_[np.zeros(10), -1.0, np.zeros(10)], np.full(4, 1e200)):
+        s = HeadMotionStream(model, _emotion(model))
+        with pytest.warns(BayesheadWarning, match="clipped"):
+            s.push(x)
+    s = HeadMotionStream(model, _emotion(model))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s.push(np.full(160, 0.999 / np.sqrt(160)))  # power just below 1: no sample at full scale
+    with pytest.raises(InputError, match="NaN"):
+        s.push(np.r_[np.full(4, 1e200), np.nan])
+
+
+def test_batched_frames_equal_frame_by_frame(small_models, clip, monkeypatch):
+    """At the default lookahead the frames of a Praat run are decoded and posed as a batch
+    (FixedLagDecoder.step_many); frame by frame (step, the path of the other lookaheads) gives the same."""
+    model = small_models["regression"]
+    x = clip.samples[:24000]
+    calls = []
+    real = FixedLagDecoder.step_many
+    monkeypatch.setattr(FixedLagDecoder, "step_many", lambda self, n, rows: calls.append(n) or real(self, n, rows))
+    s, batched = _run(model, x, sizes=[160], rng=5, alpha=0.5)
+    assert s.lag == 0 and sum(calls) > 0.8 * len(batched) / 2  # the batches did the work
+    monkeypatch.setattr(FixedLagDecoder, "batch_ready", lambda self: 0)
+    _, single = _run(model, x, sizes=[160], rng=5, alpha=0.5)
+    assert np.array_equal(batched.frames, single.frames) and np.array_equal(batched.clusters, single.clusters)
+    np.testing.assert_allclose(batched.angles, single.angles, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("lookahead", [0.0, 2 / PROSODY_RATE, 0.5])
+def test_folded_window_map_equals_the_held_window(small_models, clip, monkeypatch, lookahead):
+    """The regression's pose from one folded matrix on a slice of the rows equals the map on the window
+    whose frames after t + L hold frame t + L (the general path of the first w frames and of the end)."""
+    model = small_models["regression"]
+    x = clip.samples[:24000]
+    _, fast = _run(model, x, lookahead=lookahead, rng=2, alpha=0.0)
+    real = FixedLagDecoder.step
+    monkeypatch.setattr(FixedLagDecoder, "batch_ready", lambda self: 0)
+    monkeypatch.setattr(FixedLagDecoder, "step", lambda self, z_window, z_rows=None: real(self, z_window, None))
+    _, held = _run(model, x, lookahead=lookahead, rng=2, alpha=0.0)
+    assert np.array_equal(fast.clusters, held.clusters)
+    np.testing.assert_allclose(fast.angles, held.angles, rtol=0, atol=1e-9)
+    assert np.abs(fast.angles).max() > 0.1  # the poses are not trivially zero
+
+
+def test_skipped_steps_change_nothing(small_models, clip, monkeypatch):
+    """A push skips the steps before the prosody's next Praat run (LiveProsody.next_work): they did nothing."""
+    from bayeshead.live._prosody import LiveProsody
+
+    model = small_models["regression"]
+    x = clip.samples[:24000]
+    ticks = []
+    real = HeadMotionStream._tick
+    monkeypatch.setattr(HeadMotionStream, "_tick", lambda self, *a, **k: ticks.append(1) or real(self, *a, **k))
+    _, skipped = _run(model, x, sizes=[160, 37, 1000], rng=4, alpha=0.5)
+    n_skipped = len(ticks)
+    monkeypatch.setattr(LiveProsody, "next_work", lambda self: 0)
+    ticks.clear()
+    _, every = _run(model, x, sizes=[160, 37, 1000], rng=4, alpha=0.5)
+    assert n_skipped < 0.5 * len(ticks)  # two of three 10 ms steps have no frame to make final
+    for f in ("times", "angles", "clusters"):
+        assert np.array_equal(getattr(skipped, f), getattr(every, f))
+
+
+def test_decoder_emissions_equal_the_hmm_set(small_models):
+    model = small_models["regression"]
+    x = np.random.default_rng(0).normal(scale=3.0, size=(7, 6))
+    for e in model.emotions_:
+        dec = FixedLagDecoder(model, e, 0, "map", None, 0)
+        np.testing.assert_allclose(dec._emissions(x), model.hmms_.emission_log_likelihood(x, e).reshape(7, -1),
+                                   rtol=1e-14, atol=0)
+
+
+def test_prosody_in_python_floats_equals_numpy():
+    """The stream's derivatives and running z-scores on a few frames, in Python floats, are numpy's bit for bit."""
+    from bayeshead.features.normalize import CONSTANT_RTOL, ProsodyStats
+    from bayeshead.live._prosody import LiveProsody, _features
+
+    rng = np.random.default_rng(1)
+    for n in range(1, 9):
+        rows = np.column_stack([rng.uniform(80, 300, n), rng.uniform(-60, -10, n)])
+        assert np.array_equal(np.array(_features(rows.tolist())).reshape(-1, 6), prosody_features(rows[:, 0], rows[:, 1]))
+    prior = ProsodyStats(mean=rng.normal(size=6), std=rng.uniform(0.5, 2, 6), n_frames=10)
+    lp = LiveProsody(16000, 75.0, 500.0, prior, 120.0)
+    feats = rng.normal(size=(5, 6)) * 3
+    feats[:, 3] = prior.mean[3]  # a constant column keeps the scale 1
+    n, mean, m2 = lp.n, lp.mean.copy(), lp.m2.copy()
+    ref = np.empty_like(feats)
+    for j, x in enumerate(feats):  # the numpy recursion the floats replace
+        n += 1.0
+        d = x - mean
+        mean = mean + d / n
+        m2 = m2 + d * (x - mean)
+        std = np.sqrt(m2 / n)
+        ref[j] = (x - mean) / np.where(std < CONSTANT_RTOL * np.maximum(1.0, np.abs(mean)), 1.0, std)
+    assert np.array_equal(lp._normalise(feats.tolist()), ref)
+    assert np.array_equal(lp.mean, mean) and np.array_equal(lp.m2, m2)
+
+
+def test_one_frame_per_praat_run(small_models, clip):
+    """praat_frames=1 runs Praat for every 60 Hz frame, 40 ms before the window's edge: the same delay, the
+    output as invariant to the blocks, and other poses than two frames per run (the option does something)."""
+    from bayeshead.features.prosody import extract_prosody
+
+    model = small_models["regression"]
+    x = clip.samples[:16000]
+    s, whole = _run(model, x, rng=7, alpha=0.5, praat_frames=1)
+    assert s.delay == HeadMotionStream(model, _emotion(model)).delay and s.prosody.margin == pytest.approx(0.04)
+    sizes = np.random.default_rng(5).integers(0, 700, size=200)
+    _, cut = _run(model, x, sizes=sizes, rng=7, alpha=0.5, praat_frames=1)
+    assert np.array_equal(whole.angles, cut.angles) and np.array_equal(whole.clusters, cut.clusters)
+    _, two = _run(model, x, rng=7, alpha=0.5)
+    assert not np.array_equal(whole.angles, two.angles)
+    s = HeadMotionStream(model, _emotion(model), rng=0, praat_frames=1)
+    s.prosody.log = []
+    s.push(clip.samples)
+    s.flush()
+    f0 = np.concatenate(s.prosody.log)[:, 0]
+    off = extract_prosody(clip, n_frames=f0.size, pitch_floor=75, pitch_ceiling=500)
+    assert np.median(np.abs(f0 - off.f0)[off.voiced]) < 3.0

@@ -25,16 +25,17 @@ one (forward-backward posteriors, Viterbi path).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from bayeshead.models import _composite_kernels as ck
-
-_LOG_TINY = -700.0
+from bayeshead.models._baum_welch import _mixture_log_likelihood
 
 
 def _lse(a: np.ndarray) -> float:
-    m = float(np.max(a))
-    return m + float(np.log(np.sum(np.exp(a - m)))) if m > -np.inf else -np.inf
+    m = float(a.max())
+    return m + math.log(float(np.exp(a - m).sum())) if m > -math.inf else -math.inf
 
 
 class FixedLagDecoder:
@@ -64,8 +65,13 @@ class FixedLagDecoder:
         self.args = self.comp._kernel_args()
         self.K, self.S = self.comp.n_clusters, self.comp.n_sub_states
         self.numba = engine == "numba" and ck.HAVE_NUMBA
-        if not self.numba or mode == "posterior":
-            self.log_start_flat, self.log_trans = self.comp.dense()
+        # the dense flat HMM: the numpy engine's recursions, and the max-product of both engines
+        self.log_start_flat, self.log_trans = self.comp.dense()
+        self.trans = np.exp(self.log_trans)  # the forward's sum over the previous state as one matrix product
+        hmms = model.hmms_
+        hmms.emission_log_likelihood(np.zeros((1, hmms.n_features_)), emotion)  # builds (and checks) the bank
+        self.bank = hmms._banks[hmms.emotion_index(emotion)]
+        self.n_mix = int(hmms.weights_.shape[-1])
         self.regression = model.method != "paper"
         if self.regression:
             reg = model.pose_regression_
@@ -79,39 +85,84 @@ class FixedLagDecoder:
             self.cc = np.ascontiguousarray(cc.reshape(-1, cc.shape[-1]))  # one matrix-vector product a frame
             pose_map = getattr(model, "pose_map_", None)
             self.knots = [] if pose_map is None else pose_map.knots(emotion)  # the offline monotone map, frame by frame
+            self._fold_window(reg)
         self.start = self.next_out = self.n_in = int(start)
         self.em: list[np.ndarray] = []  # emissions of frames next_out .. n_in - 1
         self.alpha: list[np.ndarray] = []  # normalised filtered log messages, same frames
         self.delta: list[np.ndarray] = []
         self.prev_state = None
 
+    def _fold_window(self, reg) -> None:
+        """One matrix for the pooled map and the cluster corrections on the rows ``t - w .. t + V`` (V = min(L, w)).
+
+        Frames after ``t + L`` hold frame ``t + L``: once the window has frames ``t - w .. t + V`` (all but the
+        utterance's first ``w`` and last ``L`` frames) their columns of the map act on copies of frame ``t + V``'s
+        rows, so they are added to its columns. The result is that of the held window to rounding, for one
+        matrix-vector product on a slice of the rows.
+        """
+        w, f = self.w, int(reg.n_features_)
+        self.v = min(self.lag, w)
+        rel = np.minimum(np.arange(2 * w + 1), w + self.v)  # the window's row of each of its frames
+        col = (rel[:, None] * f + np.arange(f)).ravel()  # the visible block's column of each window column
+        n_vis = (w + self.v + 1) * f
+        full = np.zeros((3 + self.cc.shape[0], 2 * w + 1, f)).reshape(3 + self.cc.shape[0], -1)
+        full[:3] = self.coef
+        full[3:, self.cols] = self.cc
+        folded = np.zeros((full.shape[0], n_vis))
+        np.add.at(folded.T, col, full.T)
+        self.window_map = folded
+
+    def _cluster_poses(self, y: np.ndarray) -> np.ndarray:
+        """(K, 3) E[y | x, k] from ``window_map @ rows``: the pooled part, the intercepts, the corrections."""
+        return y[None, :3] + self.ci + y[3:].reshape(self.ci.shape)
+
     # ------------------------------------------------------------ messages
+    # The messages are normalised log vectors (a frame's states ``k * S + s``; max 0 for the max-product, log-sum
+    # 0 for the forward). numpy's calls on 32 values cost more than their arithmetic, so the numpy engine's
+    # forward sums over the previous state with one matrix product on exp(message), equal to the offline
+    # log-sum-exp to rounding.
     def _forward(self, prev, em):
         if prev is None:
             if self.numba:
-                a = ck._forward_numba(*self.args, em[None])[0][0]
+                a = ck._forward_numba(*self.args, em.reshape(1, self.K, self.S))[0][0].ravel()
             else:
-                a = (self.log_start_flat + em.ravel()).reshape(self.K, self.S)
+                a = self.log_start_flat + em
         elif self.numba:
-            a = ck._forward_numba(prev, *self.args[1:], np.stack([np.zeros_like(em), em]))[0][1]
+            a = ck._forward_numba(prev.reshape(self.K, self.S), *self.args[1:],
+                                  np.stack([np.zeros_like(em), em]).reshape(2, self.K, self.S))[0][1].ravel()
         else:
-            flat = ck._logsumexp(prev.ravel()[:, None] + self.log_trans, axis=0) + em.ravel()
-            a = flat.reshape(self.K, self.S)
+            a = np.log(np.exp(prev) @ self.trans) + em  # log 0 = -inf for the states no state reaches
         return a - _lse(a)
 
     def _max_product(self, prev, em):
-        _, start, trans, exit_, gb = self.args
+        """The dense max-product (the offline numpy Viterbi's recursion), normalised to max 0."""
         if prev is None:
-            d = self.args[0] + em
+            d = self.log_start_flat + em
         else:
-            exit_best = np.max(prev + exit_, axis=1)
-            enter = np.max(exit_best[:, None] + gb, axis=0)
-            within = np.max(prev[:, :, None] + trans, axis=1)
-            d = np.maximum(within, enter[:, None] + start) + em
-        return d - np.max(d)
+            d = (prev[:, None] + self.log_trans).max(axis=0) + em
+        return d - d.max()
+
+    def _emissions(self, x: np.ndarray) -> np.ndarray:
+        """``ClusterHMMSet.emission_log_likelihood`` of a few (finite) frames, flat: (n, K S).
+
+        Its kernel on the emotion's bank, without its argument checks, which cost more than the
+        arithmetic on two frames.
+        """
+        return _mixture_log_likelihood(x, self.bank, self.n_mix).reshape(x.shape[0], -1)
+
+    def feed_many(self, x: np.ndarray) -> None:
+        """Add the next frames: their prosody rows ``x`` (n, D), the HMMs' columns."""
+        em = self._emissions(x)
+        with np.errstate(divide="ignore"):
+            for row in em:
+                self._feed_flat(row)
 
     def feed(self, em: np.ndarray) -> None:
         """Add the emissions (K, S) of the next frame."""
+        with np.errstate(divide="ignore"):
+            self._feed_flat(np.asarray(em, dtype=float).ravel())
+
+    def _feed_flat(self, em: np.ndarray) -> None:
         self.alpha.append(self._forward(self.alpha[-1] if self.alpha else self._last_alpha(), em))
         if self.mode == "map":
             self.delta.append(self._max_product(self.delta[-1] if self.delta else self._last_delta(), em))
@@ -132,55 +183,93 @@ class FixedLagDecoder:
         return max(0, self.n_in - self.lag - self.next_out)
 
     def _backward(self, em_window: np.ndarray) -> np.ndarray:
+        """Log backward message (K S,) at the window's first frame; ``em_window`` (n, K S)."""
         if em_window.shape[0] == 1:
-            return np.zeros((self.K, self.S))
+            return np.zeros(self.K * self.S)
         if self.numba:
-            return ck._backward_numba(*self.args, em_window)[0]
-        return ck._backward_dense(self.log_trans, em_window.reshape(em_window.shape[0], -1))[0].reshape(self.K, self.S)
+            return ck._backward_numba(*self.args, em_window.reshape(-1, self.K, self.S))[0].ravel()
+        return ck._backward_dense(self.log_trans, em_window)[0]
 
-    def step(self, z_window) -> tuple[np.ndarray, int]:
-        """Output the next frame: (base pose (3,) in degrees, cluster).
+    def batch_ready(self) -> int:
+        """How many frames :meth:`step_many` can output now (0 where :meth:`step` must do it frame by frame).
+
+        The batch is the common case of a stream at the default lookahead: the MAP
+        path, the regression's pose, no frame after ``t`` in the decisions (lag 0)
+        and the whole window in (``t >= w``).
+        """
+        if self.lag or self.mode != "map" or not self.regression or self.next_out < self.w:
+            return 0
+        return self.n_in - self.next_out
+
+    def step_many(self, n: int, z_rows) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step` for the next ``n`` frames at once (see :meth:`batch_ready`): (poses (n, 3), clusters (n,)).
+
+        The same arithmetic frame by frame as :meth:`step`, batched, so equal to it to rounding.
+        """
+        t, K, S, wmap = self.next_out, self.K, self.S, self.window_map
+        gamma = np.exp(np.array(self.alpha[:n])).reshape(n, K, S).sum(axis=2)
+        clusters = np.array(self.delta[:n]).argmax(axis=1) // S
+        rows = z_rows(t - self.w, t + n)  # frame t + j's window: rows j .. j + w
+        poses = np.empty((n, 3))
+        for j in range(n):
+            poses[j] = gamma[j] @ self._cluster_poses(wmap @ rows[j : j + self.w + 1].ravel())
+        for d, kx, ky in self.knots:
+            poses[:, d] = np.interp(poses[:, d], kx, ky)
+        self._alpha_carry, self._delta_carry = self.alpha[n - 1], self.delta[n - 1]
+        del self.alpha[:n], self.delta[:n], self.em[:n]
+        self.next_out += n
+        return poses, clusters
+
+    def step(self, z_window, z_rows=None) -> tuple[np.ndarray, int]:
+        """Output the next frame: (base pose (3,) in degrees, cluster, cluster posterior (K,)).
 
         ``z_window(t, hi)`` returns the pose regression's rows (z-normalised
         prosody, and its prominence features if the model has them) of the
-        window of frame ``t`` with frames after ``hi`` held.
+        window of frame ``t`` with frames after ``hi`` held; ``z_rows(lo, hi)``,
+        if given, the rows ``lo .. hi - 1`` (a slice: see :meth:`_fold_window`).
         """
         t = self.next_out
         hi = min(t + self.lag, self.n_in - 1)
-        em_win = np.stack(self.em[: hi - t + 1])
-        beta = self._backward(em_win)
-        lg = self.alpha[0] + beta
-        gamma = np.exp(lg - _lse(lg)).sum(axis=1)
+        if hi == t:  # no frame after t: the backward message is 0, gamma the filtered (normalised) message
+            beta, em_win = None, None
+            gamma = np.exp(self.alpha[0]).reshape(self.K, self.S).sum(axis=1)
+        else:
+            em_win = np.stack(self.em[: hi - t + 1])
+            beta = self._backward(em_win)
+            lg = self.alpha[0] + beta
+            gamma = np.exp(lg - _lse(lg)).reshape(self.K, self.S).sum(axis=1)
         if self.mode == "map":
             if hi == t:
-                state = int(np.argmax(self.delta[0].ravel()))
+                state = int(self.delta[0].argmax())
             else:
                 win = em_win.copy()
                 win[0] = 0.0
                 if self.numba:
-                    state = int(ck._viterbi_numba(self.delta[0], *self.args[1:], win)[1][0])
+                    state = int(ck._viterbi_numba(self.delta[0].reshape(self.K, self.S), *self.args[1:],
+                                                  win.reshape(-1, self.K, self.S))[1][0])
                 else:
-                    flat_t = self.log_trans
-                    st = ck._viterbi_dense(self.delta[0].ravel(), flat_t, win.reshape(win.shape[0], -1))[1]
-                    state = int(st[0])
+                    state = int(ck._viterbi_dense(self.delta[0], self.log_trans, win)[1][0])
         else:
-            lw = (beta + self.em[0]).ravel()
+            lw = self.em[0] if beta is None else beta + self.em[0]
             if self.prev_state is None:
                 lw = lw + self.log_start_flat
             else:
                 lw = lw + self.log_trans[self.prev_state]
             u = self.rng.random()
-            w = np.exp(lw - np.max(lw))
+            w = np.exp(lw - lw.max())
             cum = np.cumsum(w)
             state = int(min(np.searchsorted(cum, u * cum[-1], side="right"), w.size - 1))
             self.prev_state = state
         cluster = state // self.S
         if self.regression:
-            x = z_window(t, hi).ravel()
-            per = (x @ self.coef.T)[None, :] + self.ci + (self.cc @ x[self.cols]).reshape(self.ci.shape)
+            if z_rows is not None and t >= self.w and hi >= t + self.v:
+                per = self._cluster_poses(self.window_map @ z_rows(t - self.w, t + self.v + 1).ravel())
+            else:
+                x = z_window(t, hi).ravel()
+                per = (x @ self.coef.T)[None, :] + self.ci + (self.cc @ x[self.cols]).reshape(self.ci.shape)
             pose = gamma @ per if self.mode == "map" else per[cluster].copy()
             for d, kx, ky in self.knots:
-                pose[d] = np.interp(pose[d], kx, ky)
+                pose[d] = np.interp(float(pose[d]), kx, ky)
         else:
             pose = self.model.means_[cluster]
         # drop frame t, keeping its messages as the carry for a decoder emptied to zero frames

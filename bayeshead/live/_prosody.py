@@ -5,9 +5,11 @@ is called at ``P = k * hop`` only), so the frames do not depend on how the
 audio was cut into blocks. Differences from
 :func:`bayeshead.features.prosody.extract_prosody` (DESIGN §11):
 
-- F0: Praat (*To Pitch (ac)*, time step 1/120 s, *Smooth* 10 Hz) runs every
-  hop on the last :data:`PRAAT_WINDOW_S` of audio; a 60 Hz frame is kept
-  (final) once it lies :data:`PRAAT_MARGIN_S` before the window's right edge.
+- F0: Praat (*To Pitch (ac)*, time step :data:`PRAAT_TIME_STEP_S`, *Smooth* 10 Hz) runs on the
+  last :data:`PRAAT_WINDOW_S` of audio at the first hop where
+  ``praat_frames`` (default :data:`PRAAT_FRAMES`) more 60 Hz frames lie
+  before the window's right edge, the first at least :data:`F0_WAIT_S`;
+  those frames are kept (final).
   Praat's *Interpolate* is replaced by linear interpolation between the last
   voiced frame already used and the voiced frames of the current window
   (an unvoiced stretch whose end is not yet in the window holds the last
@@ -17,7 +19,8 @@ audio was cut into blocks. Differences from
   offline automatic range needs the whole file.
 - Energy: exactly the offline windows (25 ms centred on ``i / 60``), final
   12.5 ms after the frame.
-- Derivatives: ``numpy.gradient`` twice as :func:`prosody_features`: central,
+- Derivatives: ``numpy.gradient`` twice as
+  :func:`~bayeshead.features.derivatives.prosody_features`: central,
   so a frame is final two frames (33 ms) after its raw values.
 - Normalisation: running mean and variance over the final frames, started
   from the training statistics of the stream's emotion (:func:`start_stats`)
@@ -31,7 +34,6 @@ import math
 import numpy as np
 
 from bayeshead.data.corpus import PROSODY_RATE
-from bayeshead.features.derivatives import prosody_features
 from bayeshead.features.normalize import CONSTANT_RTOL, ProsodyStats
 from bayeshead.features.prosody import ENERGY_FLOOR_DB, ENERGY_WINDOW_S, PERIODS_PER_WINDOW, SMOOTH_BANDWIDTH_HZ
 
@@ -44,9 +46,32 @@ grows with the frames analysed: 0.08 s costs about half of 0.15 s."""
 PRAAT_WINDOW_PERIODS = 6.0
 """Periods of the pitch floor in a Praat window (0.08 s at 75 Hz): with a lower floor a shorter window leaves
 Praat's path finder too few frames (median F0 error 22 Hz at 40 Hz in 0.09 s)."""
-PRAAT_MARGIN_S = 0.04
-"""A 60 Hz frame's F0 is final this long before the window's right edge (measured on CREMA-D:
-median error vs the whole-file analysis 1.2 Hz at 40 ms, 1.6 Hz at 30 ms, 4 Hz at 20 ms)."""
+PRAAT_TIME_STEP_S = 1.0 / PROSODY_RATE
+"""Praat's frame step in the stream: the stream's own 60 Hz (offline analyses at 1/120 s and interpolates).
+A run on the 0.08 s window then has three frames instead of five and costs 0.16 ms instead of 0.23 ms; on the six
+shipped CREMA-D clips (two frames per run) the median F0 error against the whole-file analysis is 2.7 Hz, against
+3.5 Hz at 1/120 s."""
+PRAAT_FRAMES = 2
+"""60 Hz frames made final by one Praat run, by default (``praat_frames`` of :class:`LiveProsody`): a run on the
+0.08 s window costs about the same for one or two, and every step that makes a frame final does the rest of
+the pipeline's work, so two per run halve the stream's compute (1 agrees a little better with the offline
+analysis; see docs/live.md). :data:`PRAAT_FRAME_CHOICES` are allowed."""
+PRAAT_FRAME_CHOICES = (1, 2)
+F0_WAIT_S = 0.04
+"""The first frame of a Praat run lies this long before the window's right edge (so no frame waits longer
+for its F0, plus a hop), the last one :func:`praat_margin` before it."""
+
+
+def praat_margin(praat_frames: int) -> float:
+    """How long (s) before the Praat window's right edge the last of ``praat_frames`` kept frames lies."""
+    return F0_WAIT_S - (praat_frames - 1) / PROSODY_RATE
+
+
+PRAAT_MARGIN_S = praat_margin(PRAAT_FRAMES)
+"""The last frame of a default Praat run lies this long (23 ms) before the window's right edge. Median F0 error against
+the whole-file analysis in voiced frames of the six shipped CREMA-D clips (304 frames, the comparison of
+tests/test_live_stream.py::test_f0_close_to_offline_in_voiced_speech), at Praat's 1/120 s step: 2.8 Hz for one
+frame per run at 40 ms, 3.5 Hz for pairs at 40 and 23 ms, 4.2 Hz for one frame at 23 ms."""
 DEFAULT_RANGE = (75.0, 500.0)
 """Pitch floor and ceiling (Hz) when neither a range nor ``sex`` is given."""
 PRIOR_FRAMES = 300
@@ -56,9 +81,9 @@ DERIVATIVE_FRAMES = 2
 
 
 def min_praat_window(floor: float) -> float:
-    """Shortest Praat window (s) in which the frame :data:`PRAAT_MARGIN_S` before the right edge has its
+    """Shortest Praat window (s) in which the frame :data:`F0_WAIT_S` before the right edge has its
     whole analysis window (``PERIODS_PER_WINDOW`` periods of the pitch floor) plus one 120 Hz frame."""
-    return PERIODS_PER_WINDOW / (2.0 * floor) + PRAAT_MARGIN_S + 1.0 / (2 * PROSODY_RATE)
+    return PERIODS_PER_WINDOW / (2.0 * floor) + F0_WAIT_S + 1.0 / (2 * PROSODY_RATE)
 
 
 def start_stats(model, emotion: str) -> ProsodyStats:
@@ -113,9 +138,14 @@ class LiveProsody:
         Start of the running normalisation.
     default_f0 : float
         F0 (Hz) of frames before the first voiced frame has been seen.
+    praat_frames : int
+        60 Hz frames kept from each Praat run (:data:`PRAAT_FRAMES`).
     """
 
-    def __init__(self, sample_rate: int, floor: float, ceiling: float, prior: ProsodyStats, default_f0: float):
+    def __init__(self, sample_rate: int, floor: float, ceiling: float, prior: ProsodyStats, default_f0: float,
+                 praat_frames: int = PRAAT_FRAMES):
+        self.frames_per_run = int(praat_frames)
+        self.margin = praat_margin(self.frames_per_run)
         self.sr = int(sample_rate)
         self.floor, self.ceiling = float(floor), float(ceiling)
         self.width = max(1, int(round(ENERGY_WINDOW_S * self.sr)))
@@ -135,29 +165,52 @@ class LiveProsody:
         self.m2 = self.n * np.asarray(self.prior.std, dtype=float) ** 2
 
     def reset(self) -> None:
-        self.audio = np.empty(0)
-        self.audio_start = 0  # absolute index of audio[0]
+        self.buf = np.empty(4 * self.keep_audio)  # audio[audio_start + j] = buf[j], j < n_buf
+        self.n_buf = 0
+        self.audio_start = 0  # absolute index of buf[0]
         self.n_f0 = 0  # 60 Hz frames with final F0
         self.n_energy = 0
-        self.raw = _History(2, 16)  # (f0, energy) of final raw frames
+        self.raw: list[list[float]] = []  # [f0, energy] of the final raw frames raw_start ...
+        self.raw_start = 0
         self.n_feat = 0  # frames with final features (and z-scores)
         self.anchor = None  # (time, f0) of the last voiced Praat frame used
         self.f0_pending: list[float] = []
         self.e_pending: list[float] = []
+        self._work_at = (-1, 0)  # (frames needed, the position next_work found for them)
 
     # ---------------------------------------------------------------- audio
-    def add_audio(self, x: np.ndarray) -> None:
-        self.audio = np.concatenate([self.audio, x])
+    @property
+    def audio(self) -> np.ndarray:
+        """The audio held (from sample :attr:`audio_start` on)."""
+        return self.buf[: self.n_buf]
 
-    def trim(self) -> None:
-        """Forget audio no later step needs (call after the steps of a push)."""
-        extra = self.audio.shape[0] - self.keep_audio
-        if extra > self.keep_audio:
-            self.audio = self.audio[extra:].copy()
+    def add_audio(self, x: np.ndarray) -> None:
+        k = x.shape[0]
+        if self.n_buf + k > self.buf.shape[0]:
+            self._drop_old()
+            if self.n_buf + k > self.buf.shape[0]:
+                grown = np.empty(max(2 * self.buf.shape[0], self.n_buf + k))
+                grown[: self.n_buf] = self.buf[: self.n_buf]
+                self.buf = grown
+        self.buf[self.n_buf : self.n_buf + k] = x
+        self.n_buf += k
+
+    def _drop_old(self) -> None:
+        """Move the last :attr:`keep_audio` samples to the front of the buffer."""
+        extra = self.n_buf - self.keep_audio
+        if extra > 0:
+            self.buf[: self.keep_audio] = self.buf[extra : self.n_buf]
+            self.n_buf = self.keep_audio
             self.audio_start += extra
 
+    def trim(self) -> None:
+        """Forget audio no later step needs (call after the steps of a push); a long push's buffer is released."""
+        if self.buf.shape[0] > 4 * self.keep_audio:
+            self._drop_old()
+            self.buf = self.buf[: 4 * self.keep_audio].copy()
+
     def _samples(self, lo: int, hi: int) -> np.ndarray:
-        return self.audio[lo - self.audio_start : hi - self.audio_start]
+        return self.buf[lo - self.audio_start : hi - self.audio_start]
 
     # ------------------------------------------------------------------ F0
     def _praat(self, pos: int):
@@ -168,55 +221,94 @@ class LiveProsody:
         if pos - lo < self.min_praat:
             return None
         sound = parselmouth.Sound(self._samples(lo, pos), sampling_frequency=self.sr, start_time=lo / self.sr)
-        pitch = sound.to_pitch_ac(time_step=1.0 / (2 * PROSODY_RATE), pitch_floor=self.floor, pitch_ceiling=self.ceiling)
+        pitch = sound.to_pitch_ac(time_step=PRAAT_TIME_STEP_S, pitch_floor=self.floor, pitch_ceiling=self.ceiling)
         smoothed = pitch.smooth(SMOOTH_BANDWIDTH_HZ)
-        return np.asarray(smoothed.xs()), np.asarray(smoothed.selected_array["frequency"])
+        return smoothed.xs().tolist(), smoothed.selected_array["frequency"].tolist()
 
     def _commit_f0(self, pos: int, upto: int) -> None:
-        """F0 of the 60 Hz frames ``n_f0 .. upto - 1`` from the Praat window ending at ``pos``."""
-        if upto <= self.n_f0:
-            return
+        """F0 of the 60 Hz frames ``n_f0 .. upto - 1`` from the Praat window ending at ``pos``.
+
+        In Python floats (a Praat run has three frames), with numpy's interpolation.
+        """
         res = self._praat(pos)
-        grid = np.arange(self.n_f0, upto) / PROSODY_RATE
-        if res is None:
-            times, f0 = np.empty(0), np.empty(0)
-        else:
-            times, f0 = res
-        voiced = f0 > 0
-        kt, kv = times[voiced], f0[voiced]
+        grid = [j / PROSODY_RATE for j in range(self.n_f0, upto)]
+        kt, kv = [], []
         if self.anchor is not None:
-            keep = kt > self.anchor[0]
-            kt, kv = np.concatenate([[self.anchor[0]], kt[keep]]), np.concatenate([[self.anchor[1]], kv[keep]])
-        if kt.size == 0:
-            values = np.full(grid.shape, self.default_f0)
+            kt.append(self.anchor[0])
+            kv.append(self.anchor[1])
+        if res is not None:
+            after = -math.inf if self.anchor is None else self.anchor[0]
+            for t, v in zip(*res):
+                if v > 0 and t > after:
+                    kt.append(t)
+                    kv.append(v)
+        if not kt:
+            values = [self.default_f0] * len(grid)
         else:
-            values = np.interp(grid, kt, kv)  # holds the ends, as extract_prosody does
-            used = np.flatnonzero(kt <= grid[-1])
-            if used.size:
-                self.anchor = (float(kt[used[-1]]), float(kv[used[-1]]))
-        self.f0_pending.extend(values.tolist())
+            values = np.interp(grid, kt, kv).tolist()  # holds the ends, as extract_prosody does
+            used = [j for j, t in enumerate(kt) if t <= grid[-1]]
+            if used:
+                self.anchor = (kt[used[-1]], kv[used[-1]])
+        self.f0_pending.extend(values)
         self.n_f0 = upto
 
     # -------------------------------------------------------------- energy
-    def _energy(self, lo_frame: int, hi_frame: int, n_total: int | None) -> np.ndarray:
-        t = np.arange(lo_frame, hi_frame) / PROSODY_RATE
-        start = np.rint(t * self.sr - self.width / 2).astype(np.int64)
-        out = np.empty(t.shape)
+    def _energy(self, lo_frame: int, hi_frame: int, n_total: int | None) -> list:
+        """RMS energy (dB) of the frames ``lo_frame .. hi_frame - 1``: 25 ms windows centred on ``i / 60``."""
+        out: list[float] = []
         floor_power = 10.0 ** (ENERGY_FLOOR_DB / 10.0)
-        last = None
-        for j, s in enumerate(start):
-            lo, hi = max(int(s), 0), int(s) + self.width
+        half = self.width / 2
+        for i in range(lo_frame, hi_frame):
+            s = round(i / PROSODY_RATE * self.sr - half)  # numpy.rint: halves to even
+            lo, hi = max(s, 0), s + self.width
             if n_total is not None:
                 hi = min(hi, n_total)
             if hi <= lo:  # wholly past the end: hold the last covered frame
-                out[j] = out[j - 1] if j else (last if last is not None else ENERGY_FLOOR_DB)
+                out.append(out[-1] if out else ENERGY_FLOOR_DB)
                 continue
             seg = self._samples(lo, hi)
-            out[j] = 10.0 * np.log10(max(float(np.dot(seg, seg)) / (hi - lo), floor_power))
+            out.append(10.0 * math.log10(max(float(np.dot(seg, seg)) / (hi - lo), floor_power)))
         return out
 
     # ------------------------------------------------------------- advance
-    def advance(self, pos: int, *, final_frames: int | None = None) -> np.ndarray:
+    def _energy_upto(self, pos: int) -> int:
+        """Frames whose energy window lies wholly in the first ``pos`` samples: rint(i sr / 60 - w / 2) + w <= pos."""
+        e_upto = int(math.floor((pos - self.width / 2) * PROSODY_RATE / self.sr)) + 1
+        # round() is numpy.rint for floats (halves to even), as in _energy
+        while e_upto > 0 and round((e_upto - 1) / PROSODY_RATE * self.sr - self.width / 2) + self.width > pos:
+            e_upto -= 1
+        while round(e_upto / PROSODY_RATE * self.sr - self.width / 2) + self.width <= pos:
+            e_upto += 1
+        return e_upto
+
+    def _f0_upto(self, pos: int) -> int:
+        """60 Hz frames whose F0 a Praat window ending at ``pos`` could make final (the last at the margin)."""
+        return max(int(math.floor((pos / self.sr - self.margin) * PROSODY_RATE)) + 1, 0)
+
+    def next_work(self) -> int:
+        """The first sample position at which :meth:`advance` (not at the end) can make a frame final.
+
+        Before it, ``advance`` returns None and changes nothing, so a caller may skip the steps in between.
+        """
+        if self.f0_pending:  # frames wait for their energy: it is due at every step
+            return 0
+        # f0_upto = floor((pos / sr - margin) 60) + 1 reaches n_f0 + frames_per_run
+        need = self.n_f0 + self.frames_per_run
+        if self._work_at[0] == need:
+            return self._work_at[1]
+
+        def ready(p):
+            return self._f0_upto(p) >= need
+
+        pos = max(int(math.floor(((need - 1) / PROSODY_RATE + self.margin) * self.sr)), 0)
+        while not ready(pos):
+            pos += 1
+        while pos > 0 and ready(pos - 1):
+            pos -= 1
+        self._work_at = (need, pos)
+        return pos
+
+    def advance(self, pos: int, *, final_frames: int | None = None):
         """Make everything final that the audio up to ``pos`` samples allows; return the new z-scores.
 
         ``final_frames``: at the end of the utterance, the total number of 60 Hz
@@ -224,55 +316,88 @@ class LiveProsody:
 
         Returns
         -------
-        ndarray (n, 6)
-            z-normalised prosody of the newly final frames (frames ``n_feat - n ... n_feat - 1``).
+        ndarray (n, 6) or None
+            z-normalised prosody of the newly final frames (frames ``n_feat - n ... n_feat - 1``);
+            None when there are none.
         """
         if final_frames is None:
-            f0_upto = int(math.floor((pos / self.sr - PRAAT_MARGIN_S) * PROSODY_RATE)) + 1
-            # energy of frame i is final when its whole window is in: rint(i sr / 60 - w / 2) + w <= pos
-            e_upto = int(math.floor((pos - self.width / 2) * PROSODY_RATE / self.sr)) + 1
-            while e_upto > 0 and int(np.rint((e_upto - 1) / PROSODY_RATE * self.sr - self.width / 2)) + self.width > pos:
-                e_upto -= 1
-            while int(np.rint(e_upto / PROSODY_RATE * self.sr - self.width / 2)) + self.width <= pos:
-                e_upto += 1
-            n_total = None
+            f0_upto = self._f0_upto(pos)
+            if f0_upto - self.n_f0 < self.frames_per_run:
+                f0_upto = self.n_f0  # Praat runs once frames_per_run frames can be kept
+                if not self.f0_pending:  # nothing can become final: F0 gates every frame
+                    return None
+            # energy is computed when F0 frames wait for it (the values do not depend on when)
+            e_upto, n_total = self._energy_upto(pos), None
         else:
             f0_upto = e_upto = final_frames
             n_total = pos
-        self._commit_f0(pos, max(f0_upto, 0))
+        if f0_upto > self.n_f0:
+            self._commit_f0(pos, f0_upto)
         if e_upto > self.n_energy:
-            self.e_pending.extend(self._energy(self.n_energy, e_upto, n_total).tolist())
+            self.e_pending.extend(self._energy(self.n_energy, e_upto, n_total))
             self.n_energy = e_upto
         n_new = min(len(self.f0_pending), len(self.e_pending))
         if n_new:
-            self.raw.append(np.column_stack([self.f0_pending[:n_new], self.e_pending[:n_new]]))
+            self.raw.extend([f, e] for f, e in zip(self.f0_pending[:n_new], self.e_pending[:n_new]))
             del self.f0_pending[:n_new], self.e_pending[:n_new]
-        n_raw = self.raw.end
+        n_raw = self.raw_start + len(self.raw)
         upto = n_raw if final_frames is not None else n_raw - DERIVATIVE_FRAMES
         if upto <= self.n_feat:
-            return np.empty((0, 6))
+            return None
         lo = max(0, self.n_feat - DERIVATIVE_FRAMES)
         hi = min(n_raw, upto + DERIVATIVE_FRAMES)
-        r = self.raw.get(lo, hi)
-        feats = prosody_features(r[:, 0], r[:, 1], rate=PROSODY_RATE)[self.n_feat - lo : upto - lo]
+        r = self.raw[lo - self.raw_start : hi - self.raw_start]
+        feats = _features(r)[self.n_feat - lo : upto - lo]
         self.n_feat = upto
+        if len(self.raw) > 64:  # the derivatives look back DERIVATIVE_FRAMES frames
+            cut = len(self.raw) - 16
+            del self.raw[:cut]
+            self.raw_start += cut
         if self.log is not None:
-            self.log.append(feats.copy())
+            self.log.append(np.array(feats))
         return self._normalise(feats)
 
-    def _normalise(self, feats: np.ndarray) -> np.ndarray:
-        """Running z-scores: each frame with the statistics including it (Welford, prior-weighted)."""
-        out = np.empty_like(feats)
-        for j, x in enumerate(feats):
-            self.n += 1.0
-            d = x - self.mean
-            self.mean = self.mean + d / self.n
-            self.m2 = self.m2 + d * (x - self.mean)
-            std = np.sqrt(self.m2 / self.n)
-            scale = np.where(std < CONSTANT_RTOL * np.maximum(1.0, np.abs(self.mean)), 1.0, std)
-            out[j] = (x - self.mean) / scale
-        return out
+    def _normalise(self, feats: list) -> np.ndarray:
+        """Running z-scores: each frame with the statistics including it (Welford, prior-weighted).
+
+        In Python floats, the same IEEE operations as numpy's on the six columns (the same bits),
+        because numpy's calls on six values cost more than the arithmetic.
+        """
+        n, mean, m2 = self.n, self.mean.tolist(), self.m2.tolist()
+        rows = [list(r) for r in feats]
+        for row in rows:
+            n += 1.0
+            for i, x in enumerate(row):
+                d = x - mean[i]
+                mi = mean[i] + d / n
+                mean[i] = mi
+                m2[i] = m2[i] + d * (x - mi)
+                std = math.sqrt(m2[i] / n)
+                row[i] = (x - mi) / (1.0 if std < CONSTANT_RTOL * max(1.0, abs(mi)) else std)
+        self.n, self.mean, self.m2 = n, np.array(mean), np.array(m2)
+        return np.array(rows)
 
     def raw_features(self) -> np.ndarray:
         """(f0, energy) of the final raw frames still held (for tests and diagnostics)."""
-        return self.raw.rows.copy()
+        return np.array(self.raw, dtype=float).reshape(-1, 2)
+
+
+def _gradient_list(f: list, dx: float) -> list:
+    """:func:`bayeshead.features.derivatives._gradient` of one column as a list (the same operations, bits)."""
+    n = len(f)
+    return [(f[1] - f[0]) / dx] + [(f[j + 1] - f[j - 1]) / (2.0 * dx) for j in range(1, n - 1)] + [(f[-1] - f[-2]) / dx]
+
+
+def _features(raw: list) -> list:
+    """:func:`~bayeshead.features.derivatives.prosody_features` of a few [f0, energy] rows, in Python floats.
+
+    The same operations as numpy's there (so the same bits): on six numbers
+    numpy's calls cost more than the arithmetic.
+    """
+    if len(raw) < 2:
+        return [[f, e, 0.0, 0.0, 0.0, 0.0] for f, e in raw]
+    dt = 1.0 / float(PROSODY_RATE)
+    f0, en = [r[0] for r in raw], [r[1] for r in raw]
+    df, de = _gradient_list(f0, dt), _gradient_list(en, dt)
+    ddf, dde = _gradient_list(df, dt), _gradient_list(de, dt)
+    return [list(row) for row in zip(f0, en, df, de, ddf, dde)]

@@ -37,6 +37,7 @@ import numpy as np
 from bayeshead._errors import FileFormatError, InputError
 from bayeshead.data.emotions import normalize_emotion
 from bayeshead.geometry.rotations import ANGLE_NAMES
+from bayeshead.live._prosody import PRAAT_FRAMES
 
 FORMAT = "bayeshead.stream_compensation/1"
 
@@ -57,12 +58,23 @@ class StreamCompensation:
         emotion -> ndarray (3,) of gains (pitch, yaw, roll), positive.
     n_sentences : dict
         emotion -> sentences they were measured on.
+    praat_frames : int or None
+        The stream's 60 Hz frames per Praat run (default the stream's
+        default); None for a file written by an earlier stream (one frame
+        per run at Praat's 1/120 s step), which no stream of today matches.
     """
 
     model_id: str
     lag: int
     gains: dict
     n_sentences: dict
+    praat_frames: int | None = PRAAT_FRAMES
+
+    def describe_praat(self) -> str:
+        """How the measuring stream ran Praat, for messages."""
+        if self.praat_frames is None:
+            return "measured by an earlier version of the stream"
+        return f"measured with {self.praat_frames} frame(s) per Praat run"
 
     def gain(self, emotion: str) -> np.ndarray | None:
         """The emotion's gains, or None when it was not measured (the stream then leaves it unscaled)."""
@@ -76,6 +88,7 @@ class StreamCompensation:
             "lookahead_frames": int(self.lag),
             "gains": {e: [float(x) for x in g] for e, g in self.gains.items()},
             "n_sentences": {e: int(n) for e, n in self.n_sentences.items()},
+            **({} if self.praat_frames is None else {"praat_frames": int(self.praat_frames)}),
         }
 
     def save(self, path) -> Path:
@@ -110,7 +123,10 @@ def load_compensation(path) -> StreamCompensation:
                 raise ValueError(f"gains of {e!r} {g!r} are not three finite positive numbers")
             gains[name] = a
             counts[name] = int(d["n_sentences"][e])
-        return StreamCompensation(str(d["model_id"]), lag, gains, counts)
+        frames = d.get("praat_frames")  # absent: written before the stream had the option
+        if frames is not None and (isinstance(frames, bool) or not isinstance(frames, int) or frames < 1):
+            raise ValueError(f"praat_frames {frames!r} is not an integer >= 1")
+        return StreamCompensation(str(d["model_id"]), lag, gains, counts, frames)
     except (KeyError, TypeError, ValueError, AttributeError, InputError) as exc:
         raise FileFormatError(f"{path}: bad stream compensation ({exc})") from None
 
@@ -123,7 +139,8 @@ def _amplitude(motions) -> np.ndarray:
     return np.array([[st[f"{k}_{a}"].mean() for a in ANGLE_NAMES] for k in ("std", "range")])
 
 
-def fit_compensation(model, items, *, lookahead: float | None = None, progress=None) -> StreamCompensation:
+def fit_compensation(model, items, *, lookahead: float | None = None, praat_frames: int | None = None,
+                     progress=None) -> StreamCompensation:
     """Measure the gains on training audio (see the module notes).
 
     Parameters
@@ -134,6 +151,8 @@ def fit_compensation(model, items, *, lookahead: float | None = None, progress=N
         speakers), at least two per emotion measured.
     lookahead : float, optional
         The stream's lookahead in seconds (default: the stream's default).
+    praat_frames : {1, 2}, optional
+        The stream's frames per Praat run (default: the stream's default).
     progress : callable(str), optional
         Called once per sentence.
     """
@@ -148,8 +167,9 @@ def fit_compensation(model, items, *, lookahead: float | None = None, progress=N
         if progress is not None:
             progress(f"[compensation] {k + 1}/{len(items)} {path.name} ({e})")
         audio = load_audio(path)
-        stream = HeadMotionStream(model, e, sample_rate=audio.sample_rate, lookahead=lookahead, alpha=0.0, rng=0)
-        lag = stream.lag
+        kw = {} if praat_frames is None else {"praat_frames": praat_frames}
+        stream = HeadMotionStream(model, e, sample_rate=audio.sample_rate, lookahead=lookahead, alpha=0.0, rng=0, **kw)
+        lag, frames = stream.lag, stream.praat_frames
         live = np.concatenate([stream.push(audio.samples).angles, stream.flush().angles])
         offline = model.synthesize_wav(path, e, alpha=0.0, rng=0).angles
         n = min(live.shape[0], offline.shape[0])
@@ -167,7 +187,7 @@ def fit_compensation(model, items, *, lookahead: float | None = None, progress=N
             raise InputError(f"items: the {e!r} sentences do not move an angle (sd or range 0); cannot scale it")
         gains[e] = np.sqrt((so[0] / sl[0]) * (so[1] / sl[1]))
         counts[e] = len(off)
-    return StreamCompensation(model_id_of(model), int(lag), gains, counts)
+    return StreamCompensation(model_id_of(model), int(lag), gains, counts, int(frames))
 
 
 def model_id_of(model) -> str:

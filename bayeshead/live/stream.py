@@ -6,17 +6,21 @@ pose (:mod:`bayeshead.live._decoder`), colored noise and SQUAD
 (:mod:`bayeshead.live._trajectory`). All work happens at absolute audio
 positions, every :data:`HOP_S` of audio (and once at :meth:`~HeadMotionStream.flush`),
 never at block boundaries, so the poses are bit-identical however the audio
-is cut into blocks.
+is cut into blocks. Most steps have nothing to do (a Praat run makes two
+60 Hz frames final every 33 ms): a push skips them
+(:meth:`~bayeshead.live._prosody.LiveProsody.next_work`), and at the default
+lookahead the frames of a run are decoded and posed together
+(:meth:`~bayeshead.live._decoder.FixedLagDecoder.step_many`).
 
 Delay budget (worst case, seconds), :attr:`HeadMotionStream.delay`::
 
-    hop (0.01) + Praat margin (0.04) + derivatives (2 / 60)
+    hop (0.01) + F0 (0.04, two frames per Praat run) + derivatives (2 / 60)
         + lookahead (L / 60) + SQUAD (2 key_step / 120)
 
 SQUAD between key-points ``i`` and ``i + 1`` needs key ``i + 2``, so the
 first frame of an interval waits two key steps for it: with the regression
 method's key step of 10 frames that is 167 ms, with the paper's 20 frames
-333 ms. The energy window (12.5 ms) is hidden by the Praat margin.
+333 ms. The energy window (12.5 ms) is hidden by the F0's wait.
 The default lookahead is the largest whole number of 60 Hz frames that keeps
 the delay within :data:`DELAY_TARGET_S` (0 frames for ``key_step`` 10, so the
 decoder filters and the regression window holds frame ``t`` beyond ``t``);
@@ -43,7 +47,9 @@ from bayeshead.data.corpus import MOTION_RATE, PROSODY_FEATURES, PROSODY_RATE
 from bayeshead.features.prominence import RunningProminence
 from bayeshead.features.prosody import _positive_hz, _sex_range
 from bayeshead.live._decoder import FixedLagDecoder
-from bayeshead.live._prosody import DEFAULT_RANGE, DERIVATIVE_FRAMES, PRAAT_MARGIN_S, LiveProsody, _History, start_stats
+from bayeshead.live._prosody import (
+    DEFAULT_RANGE, DERIVATIVE_FRAMES, F0_WAIT_S, PRAAT_FRAME_CHOICES, PRAAT_FRAMES, LiveProsody, _History, start_stats,
+)
 from bayeshead.live._trajectory import LiveTrajectory
 from bayeshead.models._composite_kernels import use_numba
 from bayeshead.synthesis._options import _check_alpha
@@ -97,6 +103,9 @@ class Poses:
         return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in ("times", "angles", "clusters")))
 
 
+_NO_POSES = Poses.empty()  # what most pushes return (shared: its arrays are empty)
+
+
 def _check_gains(gains, name="gains") -> np.ndarray:
     g = np.broadcast_to(np.asarray(gains, dtype=float), (3,)) if np.ndim(gains) == 0 else np.asarray(gains, dtype=float)
     if g.shape != (3,) or not np.all(np.isfinite(g)) or np.any(g < 0):
@@ -118,7 +127,7 @@ def stream_lag(model, sample_rate: int, lookahead: float | None = None) -> tuple
     """
     step = int(model.key_step_)
     hop = max(1, int(round(HOP_S * sample_rate)))
-    fixed = hop / sample_rate + PRAAT_MARGIN_S + DERIVATIVE_FRAMES / PROSODY_RATE + 2 * step / MOTION_RATE
+    fixed = hop / sample_rate + F0_WAIT_S + DERIVATIVE_FRAMES / PROSODY_RATE + 2 * step / MOTION_RATE
     if lookahead is None:
         return max(0, int(math.floor((DELAY_TARGET_S - fixed) * PROSODY_RATE + 1e-9))), fixed
     if isinstance(lookahead, bool) or not isinstance(lookahead, numbers.Real) or not 0 <= lookahead <= MAX_LOOKAHEAD_S:
@@ -169,13 +178,20 @@ class HeadMotionStream:
     compensation : StreamCompensation, optional
         Gains that scale the base pose about the emotion's mean pose to the
         offline amplitude (:mod:`bayeshead.live.compensation`), measured
-        for this model at this lookahead; emotions it does not hold are
-        left unscaled.
+        for this model at this lookahead and ``praat_frames``; emotions it
+        does not hold are left unscaled.
+    praat_frames : {1, 2}, default 2
+        60 Hz frames made final by each Praat run. The delay is the same
+        (the first frame of a run waits 40 ms, the second 23 ms); 2 runs
+        Praat and the rest of the pipeline half as often (about half the
+        compute), 1 keeps every frame 40 ms from the window's edge and
+        agrees a little better with ``synth --wav`` (docs/live.md).
     """
 
     def __init__(self, model, emotion, *, sample_rate: int = 16000, lookahead: float | None = None, mode: str = "map",
                  alpha: float | None = None, calibration=None, gains=None, pitch_floor=None, pitch_ceiling=None,
-                 sex=None, rng=None, engine: str = "numpy", side=None, compensation=None):
+                 sex=None, rng=None, engine: str = "numpy", side=None, compensation=None,
+                 praat_frames: int = PRAAT_FRAMES):
         model._check_fitted()
         if engine not in ("numpy", "numba"):
             raise InputError(f"engine: expected 'numpy' or 'numba', got {engine!r}")
@@ -188,6 +204,10 @@ class HeadMotionStream:
         if not isinstance(mode, str) or mode not in MODES:
             raise InputError(f"mode: expected one of {', '.join(repr(m) for m in MODES)}, got {mode!r}")
         self.mode = mode
+        if isinstance(praat_frames, bool) or praat_frames not in PRAAT_FRAME_CHOICES:
+            raise InputError(f"praat_frames: expected one of {', '.join(map(str, PRAAT_FRAME_CHOICES))} "
+                             f"(60 Hz frames per Praat run), got {praat_frames!r}")
+        self.praat_frames = int(praat_frames)
         self.step = int(model.key_step_)
         self.hop = max(1, int(round(HOP_S * self.sample_rate)))
         self.lag, fixed = stream_lag(model, self.sample_rate, lookahead)
@@ -205,7 +225,8 @@ class HeadMotionStream:
         lateral = reg is not None and bool(reg.lateral_side)
         self._given_side = reg._side(side) if side is not None and lateral else None
         prior = start_stats(model, self._emotion)
-        self.prosody = LiveProsody(self.sample_rate, floor, ceiling, prior, float(prior.mean[PROSODY_FEATURES.index("f0")]))
+        self.prosody = LiveProsody(self.sample_rate, floor, ceiling, prior, float(prior.mean[PROSODY_FEATURES.index("f0")]),
+                                   praat_frames=self.praat_frames)
         self.trajectory_step = self.step
         # the pose regression's frames carry the local-prominence features of the model (none for the paper's method)
         self.prominence = RunningProminence(model._method_prominence())
@@ -228,6 +249,9 @@ class HeadMotionStream:
         if comp.lag != self.lag:
             raise InputError(f"compensation: measured at a lookahead of {comp.lag} frames ({comp.lag / PROSODY_RATE:.3f} s), "
                              f"the stream's is {self.lag} ({self.lookahead:.3f} s); use that lookahead or measure it again")
+        if comp.praat_frames != self.praat_frames:
+            raise InputError(f"compensation: {comp.describe_praat()}, the stream keeps {self.praat_frames} frame(s) "
+                             "per Praat run; measure it again (fit_compensation)")
         return comp
 
     def _pitch_range(self, floor, ceiling, sex):
@@ -315,14 +339,18 @@ class HeadMotionStream:
         x = np.asarray(samples)
         if x.ndim != 1:
             raise InputError(f"samples: expected a 1-D array of audio samples, got shape {x.shape}")
+        if x.size == 0:
+            return x
         if x.dtype == np.int16:
-            clipped = np.any((x == 32767) | (x == -32768))
-            x = x.astype(np.float64) / 32768.0
+            clipped = int(x.max()) == 32767 or int(x.min()) == -32768
+            x = x / 32768.0
         elif x.dtype.kind == "f":
-            x = x.astype(np.float64)
-            if not np.all(np.isfinite(x)):
+            x = x.astype(np.float64, copy=False)
+            with np.errstate(over="ignore", invalid="ignore"):
+                power = float(np.dot(x, x))  # NaN or inf when a sample is (or when huge ones overflow)
+            if not math.isfinite(power) and not np.all(np.isfinite(x)):
                 raise InputError("samples: contains NaN or infinite values; expected finite audio in [-1, 1]")
-            clipped = np.any(np.abs(x) >= 1.0)
+            clipped = power >= 1.0 and float(np.abs(x).max()) >= 1.0  # below 1, no sample reaches full scale
         else:
             raise InputError(f"samples: expected float samples (full scale 1.0) or int16, got dtype {x.dtype}")
         if clipped and not self._warned_clip:
@@ -341,10 +369,19 @@ class HeadMotionStream:
         self.n_samples += x.size
         out = []
         while (self.n_ticks + 1) * self.hop <= self.n_samples:
+            # the steps before the prosody's next frame do nothing: skip them (the output is the same)
+            skip = -(-self.prosody.next_work() // self.hop) - 1
+            if skip > self.n_ticks:
+                self.n_ticks = min(skip, self.n_samples // self.hop)
+                continue
             self.n_ticks += 1
-            out.append(self._tick(self.n_ticks * self.hop, final=False))
+            p = self._tick(self.n_ticks * self.hop, final=False)
+            if p is not None:
+                out.append(p)
         self.prosody.trim()
-        return Poses.concatenate(out)
+        if not out:
+            return _NO_POSES
+        return out[0] if len(out) == 1 else Poses.concatenate(out)
 
     def flush(self) -> Poses:
         """End the utterance: the remaining poses (the last frame at ``round(duration * 120) - 1``)."""
@@ -353,19 +390,30 @@ class HeadMotionStream:
         if self.n_samples == 0:
             return Poses.empty()
         n120 = max(int(round(self.n_samples / self.sample_rate * MOTION_RATE)), 1)
-        return self._tick(self.n_samples, final=True, n120=n120)
+        p = self._tick(self.n_samples, final=True, n120=n120)
+        return Poses.empty() if p is None else p
 
     # --------------------------------------------------------- processing
-    def _tick(self, pos: int, *, final: bool, n120: int | None = None) -> Poses:
+    def _tick(self, pos: int, *, final: bool, n120: int | None = None) -> Poses | None:
+        """One processing step at audio position ``pos``: the poses that became ready, or None."""
         n60 = None if not final else -(-n120 // 2)
         z = self.prosody.advance(pos, final_frames=n60)
-        if self.record is not None and z.shape[0]:
-            self.record.append(z)
-        self.z.append(self.prominence.update(z))
+        if z is None and not final:  # no new prosody frame, so no new pose either
+            return None
+        if z is not None:
+            if self.record is not None:
+                self.record.append(z)
+            self.z.append(self.prominence.update(z))
         for b in self.branches:
             dec = b["decoder"]
-            for j in range(dec.n_in, self.z.end):
-                dec.feed(self.model.hmms_.emission_log_likelihood(self.z.get(j, j + 1)[:, :N_PROSODY], b["emotion"])[0])
+            if dec.n_in < self.z.end:
+                dec.feed_many(self.z.get(dec.n_in, self.z.end)[:, :N_PROSODY])
+        while len(self.branches) == 1:  # the frames of one emotion in a batch where the decoder can
+            b = self.branches[0]
+            n = b["decoder"].batch_ready()
+            if n == 0:
+                break
+            self._pose_frames(b, n)
         while True:
             active = [b for b in self.branches if b["start"] <= self.next_t]
             if not all(b["decoder"].next_out == self.next_t and b["decoder"].ready(final) > 0 for b in active):
@@ -375,19 +423,33 @@ class HeadMotionStream:
             frames, angles = self.traj.finish(n120)
         else:
             frames, angles = self.traj.emit()
-        return self._output(frames, angles)
+        return None if frames.size == 0 else self._output(frames, angles)
 
     def _z_window(self, t: int, hi: int) -> np.ndarray:
         w = self.model.pose_regression_.half_width
+        if t - w >= 0 and t + w <= hi:  # the whole window is in: a slice
+            return self.z.get(t - w, t + w + 1)
         idx = np.clip(np.arange(t - w, t + w + 1), 0, hi)
         return self.z.get(int(idx[0]), hi + 1)[idx - idx[0]]
+
+    def _pose_frames(self, b: dict, n: int) -> None:
+        """:meth:`_pose_frame` for ``n`` frames of the one branch ``b`` (:meth:`FixedLagDecoder.step_many`)."""
+        t = self.next_t
+        poses, clusters = b["decoder"].step_many(n, self.z.get)
+        if b["comp"] is not None:
+            poses = b["center"] + b["comp"] * (poses - b["center"])
+        self.next_t += n
+        self.traj.add_many(poses, clusters, b["alpha"])
+        for j, c in enumerate(clusters.tolist()):
+            self.cal_gain_rows[t + j] = b["gains"]
+            self.cluster_rows[t + j] = c
 
     def _pose_frame(self, active: list) -> None:
         pose = cluster = None
         alpha, gains = 0.0, np.ones(3)
         t = self.next_t
         for b in active:
-            p, c, _ = b["decoder"].step(self._z_window)
+            p, c, _ = b["decoder"].step(self._z_window, self.z.get)
             if b["comp"] is not None:  # the causal base pose scaled to the offline amplitude
                 p = b["center"] + b["comp"] * (p - b["center"])
             if pose is None:
@@ -410,23 +472,23 @@ class HeadMotionStream:
         self.cluster_rows[t] = cluster
 
     def _output(self, frames: np.ndarray, angles: np.ndarray) -> Poses:
-        if frames.size == 0:
-            return Poses.empty()
-        t60 = frames // 2
-        cal = np.stack([self.cal_gain_rows[int(t)] for t in t60])
-        clusters = np.array([self.cluster_rows[int(t)] for t in t60], dtype=np.int64)
-        for t in [k for k in self.cal_gain_rows if k < int(t60[-1])]:
+        t60 = (frames // 2).tolist()
+        cal = np.array([self.cal_gain_rows[t] for t in t60])
+        clusters = np.array([self.cluster_rows[t] for t in t60], dtype=np.int64)
+        for t in [k for k in self.cal_gain_rows if k < t60[-1]]:
             del self.cal_gain_rows[t], self.cluster_rows[t]
-        user = np.stack([self._user_gain(int(f)) for f in frames])
+        if len(self.gain_schedule) == 1:
+            user = self.gain_schedule[0][2]
+        else:
+            user = np.array([self._user_gain(f) for f in frames.tolist()])
         gain = cal * user
         out = angles
         # running centre: the mean of the un-scaled output, started at the model's mean pose
-        prior = self._center_prior()
         csum = self.center_sum + np.cumsum(angles, axis=0)
         cn = self.center_n + np.arange(1, frames.size + 1)
-        center = (CENTER_PRIOR_FRAMES * prior + csum) / (CENTER_PRIOR_FRAMES + cn)[:, None]
         self.center_sum, self.center_n = csum[-1], float(cn[-1])
         if np.any(gain != 1.0):
+            center = (CENTER_PRIOR_FRAMES * self._center_prior() + csum) / (CENTER_PRIOR_FRAMES + cn)[:, None]
             out = center + gain * (angles - center)
         self.frames_out = int(frames[-1]) + 1
         return Poses(frames / MOTION_RATE, out, clusters)
