@@ -5,6 +5,7 @@ usage::
     python benchmarks/bench_live.py                        # all measurements (~6 min on one core)
     python benchmarks/bench_live.py --quick                # fewer sentences, 3 min of audio for memory
     python benchmarks/bench_live.py --model DIR --output benchmarks
+    python benchmarks/bench_live.py --praat-frames 1          # one 60 Hz frame per Praat run
 
 Without ``--model`` the default synthesizer is fitted on the training split of
 the shipped corpus (seed 0, about 40 s) and saved in a temporary folder.
@@ -40,6 +41,8 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent
 LOOKAHEADS = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 1.0)
+STREAM_OPTIONS: dict = {}
+"""Options of every stream the benchmark runs (``--praat-frames``)."""
 
 
 def _pin():
@@ -82,7 +85,7 @@ def _live(model, wav, emotion, lookahead, compensation=None):
     from bayeshead.live import HeadMotionStream, Poses
 
     a = load_audio(wav)
-    s = HeadMotionStream(model, emotion, sample_rate=a.sample_rate, lookahead=lookahead, alpha=0.0, rng=0,
+    s = HeadMotionStream(model, emotion, sample_rate=a.sample_rate, lookahead=lookahead, alpha=0.0, rng=0, **STREAM_OPTIONS,
                          compensation=compensation)
     hop = a.sample_rate // 100
     parts = [s.push(a.samples[i : i + hop]) for i in range(0, a.n_samples, hop)]
@@ -131,13 +134,18 @@ def quality(model, items, *, lookaheads=None, compensation=None) -> dict:
     return {"n_sentences": len(items), "rows": rows}
 
 
-def cost(model, seconds: float) -> dict:
+def cost(model, seconds: float, segments: int = 5) -> dict:
+    """Compute time of every 10 ms block of ``seconds`` of audio; the means of ``segments`` equal stretches too.
+
+    The machines these run on slow down and speed up by tens of percent over minutes (other guests on the
+    host); the stretches show how much, and the best one what the code costs when nothing else runs.
+    """
     from bayeshead.features.audio import load_audio
     from bayeshead.live import HeadMotionStream
 
     a = load_audio(REPO / "tests" / "data" / "crema_d" / "speech" / "1002_DFA_NEU_XX.wav")
     x = np.tile(a.samples, int(np.ceil(seconds / a.duration)))[: int(seconds * a.sample_rate)]
-    s = HeadMotionStream(model, "neutral", sample_rate=a.sample_rate, rng=0)
+    s = HeadMotionStream(model, "neutral", sample_rate=a.sample_rate, rng=0, **STREAM_OPTIONS)
     s.push(x[:1600])  # warm up (numba, Praat)
     times, lag = [], 0.0
     for i in range(1600, x.size, 160):
@@ -148,9 +156,11 @@ def cost(model, seconds: float) -> dict:
             lag = max(lag, float((min(i + 160, x.size) / a.sample_rate - p.times).max()))
     s.flush()
     ms = np.array(times) * 1e3
-    return {"blocks": int(ms.size), "median_ms": float(np.median(ms)), "p99_ms": float(np.percentile(ms, 99)),
-            "max_ms": float(ms.max()), "delay_s": s.delay, "measured_max_lag_s": lag, "lookahead_s": s.lookahead,
-            "streams_per_core": float(10.0 / np.mean(ms))}
+    seg = np.array([float(np.mean(c)) for c in np.array_split(ms, max(1, min(segments, ms.size)))])
+    return {"blocks": int(ms.size), "mean_ms": float(np.mean(ms)), "median_ms": float(np.median(ms)),
+            "p99_ms": float(np.percentile(ms, 99)), "max_ms": float(ms.max()), "delay_s": s.delay,
+            "measured_max_lag_s": lag, "lookahead_s": s.lookahead, "streams_per_core": float(10.0 / np.mean(ms)),
+            "segment_mean_ms": seg.tolist(), "streams_per_core_segments": (10.0 / seg).tolist()}
 
 
 def _peak_rss() -> int:
@@ -169,7 +179,7 @@ def _memory_child(model_dir: str, seconds: float) -> None:
 
     model = HeadMotionSynthesizer.load(model_dir)
     a = load_audio(REPO / "tests" / "data" / "crema_d" / "speech" / "1002_DFA_NEU_XX.wav")
-    s = HeadMotionStream(model, "neutral", sample_rate=a.sample_rate, rng=0)
+    s = HeadMotionStream(model, "neutral", sample_rate=a.sample_rate, rng=0, **STREAM_OPTIONS)
     n, block, pos, frames = int(seconds * a.sample_rate), 1600, 0, 0
     rss_early = None
     while pos < n:
@@ -210,8 +220,12 @@ def main(argv=None) -> int:
     p.add_argument("--model", default=None, help="a model folder (bayeshead fit); default: fit the default model")
     p.add_argument("--quick", action="store_true")
     p.add_argument("--output", type=Path, default=HERE, help="folder of live_results.json and live_quality.png (default benchmarks/)")
+    p.add_argument("--praat-frames", type=int, choices=(1, 2), default=None,
+                   help="the streams' 60 Hz frames per Praat run (default: the stream's default)")
     p.add_argument("--child", nargs=2, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.praat_frames is not None:
+        STREAM_OPTIONS["praat_frames"] = args.praat_frames
     if args.child:
         _memory_child(args.child[0], float(args.child[1]))
         return 0
@@ -227,7 +241,7 @@ def main(argv=None) -> int:
         args.model = str(Path(keep.name) / "model")
         HeadMotionSynthesizer(rng=0).fit(train).save(args.model)
     model = HeadMotionSynthesizer.load(args.model)
-    out = {"model": args.model}
+    out = {"model": args.model, "stream_options": dict(STREAM_OPTIONS)}
     with tempfile.TemporaryDirectory() as tmp:
         items = _wavs(4 if args.quick else 12, Path(tmp))
         print(f"quality on {len(items)} sentences")
@@ -237,7 +251,7 @@ def main(argv=None) -> int:
         from bayeshead.live.stream import stream_lag
 
         n_train = 2 if args.quick else 30
-        comp = fit_compensation(model, _train_wavs(n_train, Path(tmp) / "train"))
+        comp = fit_compensation(model, _train_wavs(n_train, Path(tmp) / "train"), **STREAM_OPTIONS)
         la = stream_lag(model, 16000)[0] / 60.0
         every = _wavs(4 if args.quick else 40, Path(tmp) / "all")  # all 40 held-out sentences: 12 say too little
         print(f"default lookahead on {len(every)} sentences, without and with the stream compensation measured on "
@@ -247,12 +261,15 @@ def main(argv=None) -> int:
                               "compensated": quality(model, every, lookaheads=(la,), compensation=comp)}
     out["cost"] = cost(model, 20.0 if args.quick else 120.0)
     c = out["cost"]
-    print(f"cost per 10 ms block: median {c['median_ms']:.3f} ms  p99 {c['p99_ms']:.3f} ms  max {c['max_ms']:.2f} ms "
-          f"(about {c['streams_per_core']:.0f} streams per core; target p99 <= 2 ms, >= 50 streams)")
+    per = c["streams_per_core_segments"]
+    print(f"cost per 10 ms block: mean {c['mean_ms']:.3f} ms  median {c['median_ms']:.3f} ms  p99 {c['p99_ms']:.3f} ms  "
+          f"max {c['max_ms']:.2f} ms (about {c['streams_per_core']:.0f} streams per core; over {len(per)} stretches "
+          f"{min(per):.0f}-{max(per):.0f}; target p99 <= 2 ms, >= 50 streams)")
     print(f"delay: declared {c['delay_s'] * 1e3:.1f} ms, measured max lag {c['measured_max_lag_s'] * 1e3:.1f} ms "
           f"(lookahead {c['lookahead_s']:.3f} s; target <= 250 ms)")
     secs = 180.0 if args.quick else 1800.0
-    res = subprocess.run([sys.executable, __file__, "--model", args.model, "--child", args.model, str(secs)],
+    frames = [] if args.praat_frames is None else ["--praat-frames", str(args.praat_frames)]
+    res = subprocess.run([sys.executable, __file__, "--model", args.model, *frames, "--child", args.model, str(secs)],
                          capture_output=True, text=True, check=True)
     out["memory"] = json.loads(res.stdout.strip().splitlines()[-1])
     m = out["memory"]

@@ -160,6 +160,9 @@ def test_bench_live_quality_and_cost_on_a_few_blocks(demo_model, tmp_path, monke
     assert c["blocks"] == (2 * 16000 - 1600 + 159) // 160
     assert 0.0 < c["measured_max_lag_s"] <= c["delay_s"] + 1e-9
     assert c["median_ms"] <= c["p99_ms"] <= c["max_ms"]
+    seg = np.array(c["segment_mean_ms"])  # equal stretches: their mean is the overall mean (to the split's rounding)
+    assert seg.size == 5 and min(seg) <= c["mean_ms"] <= max(seg)
+    np.testing.assert_allclose(c["streams_per_core_segments"], 10.0 / seg)
 
 
 def _import_bench(name):

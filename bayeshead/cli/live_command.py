@@ -202,8 +202,9 @@ def _silence_stdout() -> None:
 COMPENSATION_FILE = "stream_compensation.json"
 
 
-def _folder_compensation(model_dir: Path, model, lookahead, rate: int):
-    """The model folder's stream compensation if it was measured at this lookahead, else None (with a note)."""
+def _folder_compensation(model_dir: Path, model, lookahead, rate: int, praat_frames: int):
+    """The model folder's stream compensation if it was measured at this lookahead and ``praat_frames``, else
+    None (with a note)."""
     from bayeshead.live import load_compensation
     from bayeshead.live.stream import stream_lag
 
@@ -215,6 +216,10 @@ def _folder_compensation(model_dir: Path, model, lookahead, rate: int):
     if comp.lag != lag:
         _say(f"[live] {path} was measured at a lookahead of {comp.lag} frames, not {lag}: not applied "
              "(run 'bayeshead compensate' with this --lookahead)")
+        return None
+    if comp.praat_frames != praat_frames:
+        _say(f"[live] {path} was {comp.describe_praat()}, not with {praat_frames}: not applied "
+             "(run 'bayeshead compensate --force' with this --praat-frames)")
         return None
     return comp
 
@@ -251,14 +256,15 @@ def cmd_compensate(args) -> int:
             _say("[compensate] the corpus has no audio for them: rendering speech from their prosody")
             sub = corpus.select(ids=[u.utterance_id for u in picked])
             items = [(u.audio, u.emotion) for u in write_corpus_wavs(sub, tmp, rng=args.seed)]
-        comp = fit_compensation(model, items, lookahead=args.lookahead,
+        comp = fit_compensation(model, items, lookahead=args.lookahead, praat_frames=args.praat_frames,
                                 progress=_say if sys.stderr.isatty() else None)
-    print(f"stream compensation at a lookahead of {comp.lag} frames ({comp.lag / 60:.3f} s): gains on the base pose")
+    print(f"stream compensation at a lookahead of {comp.lag} frames ({comp.lag / 60:.3f} s), {comp.praat_frames} "
+          "frame(s) per Praat run: gains on the base pose")
     print(f"{'emotion':<10} {'n':>3} {'pitch':>7} {'yaw':>7} {'roll':>7}")
     for e, g in comp.gains.items():
         print(f"{e:<10} {comp.n_sentences[e]:>3} {g[0]:>7.3f} {g[1]:>7.3f} {g[2]:>7.3f}")
     comp.save(target)
-    _say(f"[compensate] stored in {target}; 'bayeshead live' applies it at this lookahead")
+    _say(f"[compensate] stored in {target}; 'bayeshead live' applies it at this lookahead and --praat-frames")
     return 0
 
 
@@ -294,8 +300,9 @@ def cmd_live(args) -> int:
     stream = HeadMotionStream(
         model, emotion, sample_rate=rate, lookahead=args.lookahead, mode=args.mode, alpha=args.alpha,
         calibration=calibration, gains=user_gains(args), sex=args.sex, pitch_floor=args.pitch_floor,
-        pitch_ceiling=args.pitch_ceiling, rng=args.seed,
-        compensation=None if args.uncompensated else _folder_compensation(args.model, model, args.lookahead, rate),
+        pitch_ceiling=args.pitch_ceiling, rng=args.seed, praat_frames=args.praat_frames,
+        compensation=None if args.uncompensated else _folder_compensation(args.model, model, args.lookahead, rate,
+                                                                          args.praat_frames),
     )
     _say(
         f"[live] {emotion} from {source}: lookahead {args.lookahead if args.lookahead is not None else 'default'}, "
@@ -351,6 +358,7 @@ def cmd_live(args) -> int:
 def register(sub) -> None:
     """Add ``live`` to the top-level sub-commands."""
     from bayeshead.cli import _synth_outputs as O
+    from bayeshead.live._prosody import PRAAT_FRAME_CHOICES, PRAAT_FRAMES
     from bayeshead.live.vmc import DEFAULT_HEAD_POSITION, DEFAULT_PORT
 
     p = sub.add_parser(
@@ -371,6 +379,9 @@ def register(sub) -> None:
     p.add_argument("--lookahead", type=_lookahead, default=None, metavar="S",
                    help="seconds of speech the decoder waits for before a pose is final, in [0, 2]; adds to the delay "
                    "(default: the largest that keeps the delay within 250 ms, 0 for the default method)")
+    p.add_argument("--praat-frames", type=int, choices=PRAAT_FRAME_CHOICES, default=PRAAT_FRAMES, metavar="N",
+                   help="60 Hz frames made final per Praat run, 1 or 2: 2 halves the compute, 1 agrees a little "
+                   f"better with 'synth --wav'; the delay is the same (default {PRAAT_FRAMES})")
     p.add_argument("--mode", choices=("map", "posterior"), default="map",
                    help="map: the most probable motion; posterior: one sampled take (default map)")
     p.add_argument("--alpha", type=T.nonneg_float, default=None, help="noise attenuation (default: the model's, or a calibration draw)")
@@ -397,13 +408,15 @@ def register(sub) -> None:
         "compensate", help="measure the gains that bring the live stream's amplitude to the offline one",
         description="Run the live stream and 'synth --wav' on the model's training speech (no noise) and store, per "
         f"emotion and angle, the gain that scales the stream's base pose to the offline amplitude, as {COMPENSATION_FILE} "
-        "in the model folder. 'bayeshead live' applies it at the lookahead it was measured at.",
+        "in the model folder. 'bayeshead live' applies it at the lookahead and --praat-frames it was measured at.",
     )
     p.add_argument("model", type=Path, help="model folder (the gains are stored in it)")
     p.add_argument("corpus", type=Path, help="corpus with the model's training sentences (their audio, or their prosody "
                    "rendered as speech when the corpus has no audio)")
     p.add_argument("--lookahead", type=_lookahead, default=None, metavar="S",
                    help="the stream's lookahead in seconds (default: the stream's default)")
+    p.add_argument("--praat-frames", type=int, choices=PRAAT_FRAME_CHOICES, default=PRAAT_FRAMES, metavar="N",
+                   help=f"the stream's 60 Hz frames per Praat run, 1 or 2 (default {PRAAT_FRAMES})")
     p.add_argument("--sentences", type=T.bounded_int(2, 100000), default=30, metavar="N",
                    help="training sentences per emotion (default 30)")
     p.add_argument("--seed", type=T.seed, default=0, help="seed of the rendered speech (default 0)")
