@@ -433,8 +433,11 @@ def test_decoder_emissions_equal_the_hmm_set(small_models):
     x = np.random.default_rng(0).normal(scale=3.0, size=(7, 6))
     for e in model.emotions_:
         dec = FixedLagDecoder(model, e, 0, "map", None, 0)
-        np.testing.assert_allclose(dec._emissions(x), model.hmms_.emission_log_likelihood(x, e).reshape(7, -1),
-                                   rtol=1e-14, atol=0)
+        assert dec.n_mix == 2  # the pairs' fast path: the same operations on the same rows, so the same bits
+        assert np.array_equal(dec._emissions(x), model.hmms_.emission_log_likelihood(x, e).reshape(7, -1))
+        dec.n_mix = 1  # any other count goes through the kernel itself: here, each component a state
+        k, s, _ = model.hmms_.weights_.shape[1:]
+        assert dec._emissions(x).shape == (7, 2 * k * s)
 
 
 def test_prosody_in_python_floats_equals_numpy():
@@ -484,3 +487,35 @@ def test_one_frame_per_praat_run(small_models, clip):
     f0 = np.concatenate(s.prosody.log)[:, 0]
     off = extract_prosody(clip, n_frames=f0.size, pitch_floor=75, pitch_ceiling=500)
     assert np.median(np.abs(f0 - off.f0)[off.voiced]) < 3.0
+
+
+def test_scaled_forward_equals_the_log_recursion_and_survives_underflow(small_models):
+    """The numpy engine's forward messages are probabilities (scaled recursion); they equal the log-sum-exp
+    recursion to rounding, and a frame whose likely states are unreachable (every reachable state more than
+    745 nats below them: exp underflows to 0) is redone in logs instead of turning into NaN."""
+    from scipy.special import logsumexp
+
+    model = small_models["regression"]
+    dec = FixedLagDecoder(model, _emotion(model), 0, "map", None, 0)
+    log_trans = np.log(dec.trans, where=dec.trans > 0, out=np.full(dec.trans.shape, -np.inf))
+    rng = np.random.default_rng(3)
+    em = rng.normal(scale=20.0, size=(6, dec.K * dec.S))
+    la = dec.log_start_flat + em[0]
+    prev = None
+    for j, row in enumerate(em):
+        if j:
+            la = logsumexp(la[:, None] + log_trans, axis=0) + row
+        la = la - logsumexp(la)
+        prev = dec._forward(prev, row)
+        np.testing.assert_allclose(prev, np.exp(la), rtol=1e-10, atol=1e-300)
+    i, k = np.argwhere(dec.trans == 0)[0]  # state k cannot follow state i
+    one_hot = np.zeros(dec.K * dec.S)
+    one_hot[i] = 1.0
+    row = np.full(dec.K * dec.S, -2000.0)
+    row[k] = 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        a = dec._forward(one_hot, row)
+    assert np.all(np.isfinite(a)) and a.sum() == pytest.approx(1.0) and a[k] == 0.0
+    ref = np.log(one_hot @ dec.trans, where=one_hot @ dec.trans > 0, out=np.full(row.shape, -np.inf)) + row
+    np.testing.assert_allclose(a, np.exp(ref - logsumexp(ref)), rtol=1e-12)

@@ -111,28 +111,43 @@ class FixedLagDecoder:
         folded = np.zeros((full.shape[0], n_vis))
         np.add.at(folded.T, col, full.T)
         self.window_map = folded
+        self._window_rows: dict[int, np.ndarray] = {}
 
     def _cluster_poses(self, y: np.ndarray) -> np.ndarray:
         """(K, 3) E[y | x, k] from ``window_map @ rows``: the pooled part, the intercepts, the corrections."""
         return y[None, :3] + self.ci + y[3:].reshape(self.ci.shape)
 
     # ------------------------------------------------------------ messages
-    # The messages are normalised log vectors (a frame's states ``k * S + s``; max 0 for the max-product, log-sum
-    # 0 for the forward). numpy's calls on 32 values cost more than their arithmetic, so the numpy engine's
-    # forward sums over the previous state with one matrix product on exp(message), equal to the offline
-    # log-sum-exp to rounding.
+    # The forward messages are normalised probability vectors over a frame's states ``k * S + s`` (sum 1, the
+    # scaled forward recursion of Rabiner's tutorial and hmmlearn's "scaling" implementation), the max-product
+    # messages normalised log vectors (max 0). numpy's calls on 32 values cost more than their arithmetic, so the
+    # numpy engine's forward is one matrix product and one exponential; it equals the offline log-sum-exp to
+    # rounding.
+    _UNDERFLOW = 1e-200
+    """Below this sum of a scaled forward message the recursion is done again in logs (an extreme frame)."""
+
     def _forward(self, prev, em):
-        if prev is None:
-            if self.numba:
+        if self.numba:
+            if prev is None:
                 a = ck._forward_numba(*self.args, em.reshape(1, self.K, self.S))[0][0].ravel()
             else:
-                a = self.log_start_flat + em
-        elif self.numba:
-            a = ck._forward_numba(prev.reshape(self.K, self.S), *self.args[1:],
-                                  np.stack([np.zeros_like(em), em]).reshape(2, self.K, self.S))[0][1].ravel()
+                with np.errstate(divide="ignore"):  # log 0 = -inf: a state the forward cannot be in
+                    log_prev = np.log(prev)
+                a = ck._forward_numba(log_prev.reshape(self.K, self.S), *self.args[1:],
+                                      np.stack([np.zeros_like(em), em]).reshape(2, self.K, self.S))[0][1].ravel()
+            return np.exp(a - _lse(a))
+        if prev is None:
+            la = self.log_start_flat + em
+            a = np.exp(la - la.max())
         else:
-            a = np.log(np.exp(prev) @ self.trans) + em  # log 0 = -inf for the states no state reaches
-        return a - _lse(a)
+            a = (prev @ self.trans) * np.exp(em - em.max())
+        total = float(a.sum())
+        if not total >= self._UNDERFLOW:  # the states likely under the emissions are (nearly) unreachable
+            with np.errstate(divide="ignore"):
+                la = (self.log_start_flat if prev is None else np.log(prev @ self.trans)) + em
+            a = np.exp(la - la.max())
+            total = float(a.sum())
+        return a / total
 
     def _max_product(self, prev, em):
         """The dense max-product (the offline numpy Viterbi's recursion), normalised to max 0."""
@@ -145,22 +160,26 @@ class FixedLagDecoder:
     def _emissions(self, x: np.ndarray) -> np.ndarray:
         """``ClusterHMMSet.emission_log_likelihood`` of a few (finite) frames, flat: (n, K S).
 
-        Its kernel on the emotion's bank, without its argument checks, which cost more than the
-        arithmetic on two frames.
+        The arithmetic of its kernel (:func:`~bayeshead.models._baum_welch._mixture_log_likelihood`) on
+        the emotion's bank, without the argument checks and the chunking, which cost more than the
+        arithmetic on two frames; with two components a state, one ``logaddexp`` of the pairs (what
+        ``logaddexp.reduce`` does on pairs, the same bits).
         """
-        return _mixture_log_likelihood(x, self.bank, self.n_mix).reshape(x.shape[0], -1)
+        if self.n_mix != 2:
+            return _mixture_log_likelihood(x, self.bank, self.n_mix).reshape(x.shape[0], -1)
+        b = self.bank
+        z = x - b.centre
+        comp = np.concatenate([z[:, b.rows] * z[:, b.cols], z], axis=1) @ b.coef + b.const
+        return np.logaddexp(comp[:, 0::2], comp[:, 1::2])
 
     def feed_many(self, x: np.ndarray) -> None:
         """Add the next frames: their prosody rows ``x`` (n, D), the HMMs' columns."""
-        em = self._emissions(x)
-        with np.errstate(divide="ignore"):
-            for row in em:
-                self._feed_flat(row)
+        for row in self._emissions(x):
+            self._feed_flat(row)
 
     def feed(self, em: np.ndarray) -> None:
         """Add the emissions (K, S) of the next frame."""
-        with np.errstate(divide="ignore"):
-            self._feed_flat(np.asarray(em, dtype=float).ravel())
+        self._feed_flat(np.asarray(em, dtype=float).ravel())
 
     def _feed_flat(self, em: np.ndarray) -> None:
         self.alpha.append(self._forward(self.alpha[-1] if self.alpha else self._last_alpha(), em))
@@ -204,15 +223,18 @@ class FixedLagDecoder:
     def step_many(self, n: int, z_rows) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`step` for the next ``n`` frames at once (see :meth:`batch_ready`): (poses (n, 3), clusters (n,)).
 
-        The same arithmetic frame by frame as :meth:`step`, batched, so equal to it to rounding.
+        The arithmetic of :meth:`step` with the frames' windows as the rows of one matrix, so equal to it to
+        rounding.
         """
-        t, K, S, wmap = self.next_out, self.K, self.S, self.window_map
-        gamma = np.exp(np.array(self.alpha[:n])).reshape(n, K, S).sum(axis=2)
+        t, K, S = self.next_out, self.K, self.S
+        gamma = np.array(self.alpha[:n]).reshape(n, K, S).sum(axis=2)
         clusters = np.array(self.delta[:n]).argmax(axis=1) // S
-        rows = z_rows(t - self.w, t + n)  # frame t + j's window: rows j .. j + w
-        poses = np.empty((n, 3))
-        for j in range(n):
-            poses[j] = gamma[j] @ self._cluster_poses(wmap @ rows[j : j + self.w + 1].ravel())
+        idx = self._window_rows.get(n)
+        if idx is None:  # frame t + j's window: rows j .. j + w of the slice below
+            idx = self._window_rows[n] = (np.arange(n)[:, None] + np.arange(self.w + 1)).ravel()
+        y = z_rows(t - self.w, t + n)[idx].reshape(n, -1) @ self.window_map.T  # (n, 3 + 3 K)
+        per = y[:, None, :3] + self.ci + y[:, 3:].reshape((n,) + self.ci.shape)  # (n, K, 3): _cluster_poses, each frame
+        poses = np.matmul(gamma[:, None, :], per)[:, 0]
         for d, kx, ky in self.knots:
             poses[:, d] = np.interp(poses[:, d], kx, ky)
         self._alpha_carry, self._delta_carry = self.alpha[n - 1], self.delta[n - 1]
@@ -232,11 +254,12 @@ class FixedLagDecoder:
         hi = min(t + self.lag, self.n_in - 1)
         if hi == t:  # no frame after t: the backward message is 0, gamma the filtered (normalised) message
             beta, em_win = None, None
-            gamma = np.exp(self.alpha[0]).reshape(self.K, self.S).sum(axis=1)
+            gamma = self.alpha[0].reshape(self.K, self.S).sum(axis=1)
         else:
             em_win = np.stack(self.em[: hi - t + 1])
             beta = self._backward(em_win)
-            lg = self.alpha[0] + beta
+            with np.errstate(divide="ignore"):
+                lg = np.log(self.alpha[0]) + beta  # log 0 = -inf: a state the forward cannot be in
             gamma = np.exp(lg - _lse(lg)).reshape(self.K, self.S).sum(axis=1)
         if self.mode == "map":
             if hi == t:

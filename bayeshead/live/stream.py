@@ -39,6 +39,7 @@ import numbers
 import warnings
 
 import numpy as np
+from scipy.linalg.blas import ddot as _ddot
 
 from bayeshead._errors import BayesheadWarning, InputError
 from bayeshead._random import as_generator
@@ -346,8 +347,9 @@ class HeadMotionStream:
             x = x / 32768.0
         elif x.dtype.kind == "f":
             x = x.astype(np.float64, copy=False)
-            with np.errstate(over="ignore", invalid="ignore"):
-                power = float(np.dot(x, x))  # NaN or inf when a sample is (or when huge ones overflow)
+            # BLAS's dot product, which (unlike numpy's) does not warn when huge samples overflow: NaN or inf when
+            # a sample is, or when huge ones overflow; only a test against thresholds, so its rounding does not matter
+            power = float(_ddot(x, x))
             if not math.isfinite(power) and not np.all(np.isfinite(x)):
                 raise InputError("samples: contains NaN or infinite values; expected finite audio in [-1, 1]")
             clipped = power >= 1.0 and float(np.abs(x).max()) >= 1.0  # below 1, no sample reaches full scale
@@ -473,10 +475,18 @@ class HeadMotionStream:
 
     def _output(self, frames: np.ndarray, angles: np.ndarray) -> Poses:
         t60 = (frames // 2).tolist()
-        cal = np.array([self.cal_gain_rows[t] for t in t60])
+        rows, last = self.cal_gain_rows, t60[-1]
+        first = rows[t60[0]]
+        # one emotion's gains (the same array) for every frame: one row, broadcast (the same products)
+        cal = first if all(rows[t] is first for t in t60) else np.array([rows[t] for t in t60])
         clusters = np.array([self.cluster_rows[t] for t in t60], dtype=np.int64)
-        for t in [k for k in self.cal_gain_rows if k < t60[-1]]:
-            del self.cal_gain_rows[t], self.cluster_rows[t]
+        done = []  # the frames before the last output one: the dicts' first keys (frames are added in order)
+        for t in rows:
+            if t >= last:
+                break
+            done.append(t)
+        for t in done:
+            del rows[t], self.cluster_rows[t]
         if len(self.gain_schedule) == 1:
             user = self.gain_schedule[0][2]
         else:
