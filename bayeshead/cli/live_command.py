@@ -380,7 +380,7 @@ def register(sub) -> None:
                    help="seconds of speech the decoder waits for before a pose is final, in [0, 2]; adds to the delay "
                    "(default: the largest that keeps the delay within 250 ms, 0 for the default method)")
     p.add_argument("--praat-frames", type=int, choices=PRAAT_FRAME_CHOICES, default=PRAAT_FRAMES, metavar="N",
-                   help="60 Hz frames made final per Praat run, 1 or 2: 2 halves the compute, 1 agrees a little "
+                   help="60 Hz frames made final per Praat run, 1 or 2: 2 needs about 40 %% less compute, 1 agrees a little "
                    f"better with 'synth --wav'; the delay is the same (default {PRAAT_FRAMES})")
     p.add_argument("--mode", choices=("map", "posterior"), default="map",
                    help="map: the most probable motion; posterior: one sampled take (default map)")

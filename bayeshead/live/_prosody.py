@@ -54,7 +54,7 @@ shipped CREMA-D clips (two frames per run) the median F0 error against the whole
 PRAAT_FRAMES = 2
 """60 Hz frames made final by one Praat run, by default (``praat_frames`` of :class:`LiveProsody`): a run on the
 0.08 s window costs about the same for one or two, and every step that makes a frame final does the rest of
-the pipeline's work, so two per run halve the stream's compute (1 agrees a little better with the offline
+the pipeline's work, so two per run cut the stream's compute by about 40 % (1 agrees a little better with the offline
 analysis; see docs/live.md). :data:`PRAAT_FRAME_CHOICES` are allowed."""
 PRAAT_FRAME_CHOICES = (1, 2)
 F0_WAIT_S = 0.04

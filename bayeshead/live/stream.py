@@ -184,7 +184,7 @@ class HeadMotionStream:
     praat_frames : {1, 2}, default 2
         60 Hz frames made final by each Praat run. The delay is the same
         (the first frame of a run waits 40 ms, the second 23 ms); 2 runs
-        Praat and the rest of the pipeline half as often (about half the
+        Praat and the rest of the pipeline half as often (about 40 % less
         compute), 1 keeps every frame 40 ms from the window's edge and
         agrees a little better with ``synth --wav`` (docs/live.md).
     """
