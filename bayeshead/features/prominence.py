@@ -105,8 +105,7 @@ class RunningProminence:
     def __init__(self, time_constants, *, rate: float = PROSODY_RATE):
         self.time_constants = check_time_constants(time_constants, "time_constants")
         phi = np.repeat([np.exp(-1.0 / (tau * rate)) for tau in self.time_constants], len(_COLUMNS))
-        self.phi, self.gain = phi, 1.0 - phi
-        self.phi_list, self.gain_list = self.phi.tolist(), self.gain.tolist()
+        self.phi, self.gain = phi.tolist(), (1.0 - phi).tolist()  # per feature, as floats (see update)
         self.reset()
 
     def reset(self) -> None:
@@ -127,7 +126,7 @@ class RunningProminence:
         if x.shape[0] == 0:
             return np.empty((0, self.n_features))
         # in Python floats: numpy's elementwise operations on a few values, the same bits, without its call cost
-        gain, phi, n_tau = self.gain_list, self.phi_list, len(self.time_constants)
+        gain, phi, n_tau = self.gain, self.phi, len(self.time_constants)
         rows = x.tolist()
         m = self.mean
         if m is None:

@@ -114,8 +114,9 @@ class FixedLagDecoder:
         self._window_rows: dict[int, np.ndarray] = {}
 
     def _cluster_poses(self, y: np.ndarray) -> np.ndarray:
-        """(K, 3) E[y | x, k] from ``window_map @ rows``: the pooled part, the intercepts, the corrections."""
-        return y[None, :3] + self.ci + y[3:].reshape(self.ci.shape)
+        """(..., K, 3) E[y | x, k] from ``rows @ window_map.T`` (..., 3 + 3 K): the pooled part, the intercepts,
+        the corrections."""
+        return y[..., None, :3] + self.ci + y[..., 3:].reshape(y.shape[:-1] + self.ci.shape)
 
     # ------------------------------------------------------------ messages
     # The forward messages are normalised probability vectors over a frame's states ``k * S + s`` (sum 1, the
@@ -139,12 +140,13 @@ class FixedLagDecoder:
         if prev is None:
             la = self.log_start_flat + em
             a = np.exp(la - la.max())
-        else:
-            a = (prev @ self.trans) * np.exp(em - em.max())
+            return a / float(a.sum())  # at least 1: the largest term is exp(0)
+        reach = prev @ self.trans
+        a = reach * np.exp(em - em.max())
         total = float(a.sum())
         if not total >= self._UNDERFLOW:  # the states likely under the emissions are (nearly) unreachable
             with np.errstate(divide="ignore"):
-                la = (self.log_start_flat if prev is None else np.log(prev @ self.trans)) + em
+                la = np.log(reach) + em
             a = np.exp(la - la.max())
             total = float(a.sum())
         return a / total
@@ -233,8 +235,7 @@ class FixedLagDecoder:
         if idx is None:  # frame t + j's window: rows j .. j + w of the slice below
             idx = self._window_rows[n] = (np.arange(n)[:, None] + np.arange(self.w + 1)).ravel()
         y = z_rows(t - self.w, t + n)[idx].reshape(n, -1) @ self.window_map.T  # (n, 3 + 3 K)
-        per = y[:, None, :3] + self.ci + y[:, 3:].reshape((n,) + self.ci.shape)  # (n, K, 3): _cluster_poses, each frame
-        poses = np.matmul(gamma[:, None, :], per)[:, 0]
+        poses = np.matmul(gamma[:, None, :], self._cluster_poses(y))[:, 0]
         for d, kx, ky in self.knots:
             poses[:, d] = np.interp(poses[:, d], kx, ky)
         self._alpha_carry, self._delta_carry = self.alpha[n - 1], self.delta[n - 1]
@@ -242,7 +243,7 @@ class FixedLagDecoder:
         self.next_out += n
         return poses, clusters
 
-    def step(self, z_window, z_rows=None) -> tuple[np.ndarray, int]:
+    def step(self, z_window, z_rows=None) -> tuple[np.ndarray, int, np.ndarray]:
         """Output the next frame: (base pose (3,) in degrees, cluster, cluster posterior (K,)).
 
         ``z_window(t, hi)`` returns the pose regression's rows (z-normalised

@@ -438,13 +438,17 @@ class HeadMotionStream:
         """:meth:`_pose_frame` for ``n`` frames of the one branch ``b`` (:meth:`FixedLagDecoder.step_many`)."""
         t = self.next_t
         poses, clusters = b["decoder"].step_many(n, self.z.get)
-        if b["comp"] is not None:
-            poses = b["center"] + b["comp"] * (poses - b["center"])
+        poses = self._compensate(b, poses)
         self.next_t += n
         self.traj.add_many(poses, clusters, b["alpha"])
         for j, c in enumerate(clusters.tolist()):
             self.cal_gain_rows[t + j] = b["gains"]
             self.cluster_rows[t + j] = c
+
+    @staticmethod
+    def _compensate(b: dict, poses: np.ndarray) -> np.ndarray:
+        """The branch's causal base pose(s) scaled to the offline amplitude, if it has a compensation."""
+        return poses if b["comp"] is None else b["center"] + b["comp"] * (poses - b["center"])
 
     def _pose_frame(self, active: list) -> None:
         pose = cluster = None
@@ -452,8 +456,7 @@ class HeadMotionStream:
         t = self.next_t
         for b in active:
             p, c, _ = b["decoder"].step(self._z_window, self.z.get)
-            if b["comp"] is not None:  # the causal base pose scaled to the offline amplitude
-                p = b["center"] + b["comp"] * (p - b["center"])
+            p = self._compensate(b, p)
             if pose is None:
                 pose, cluster, alpha, gains = p, c, b["alpha"], b["gains"]
                 continue
